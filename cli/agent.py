@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 import numpy as np
-import numpy.typing as npt
 
 from commsnav.cli.runlog import ROUTE_THRESHOLD, RunLog
 from commsnav.cli.trials import waypoints_of
+from commsnav.core.arrays import FloatArray
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
@@ -43,7 +43,6 @@ from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
 from commsnav.drivers.radio import RadioLink
 
-FloatArray = npt.NDArray[np.float64]
 RADIO_COLUMNS = ("t", "robot", "heard", "rssi_dbm", "chunks", "late")
 
 

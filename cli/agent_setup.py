@@ -15,10 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
 from commsnav.cli.agent import Agent, StaticBase
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
@@ -32,7 +30,6 @@ from commsnav.drivers.radio import XBeeRadio
 if TYPE_CHECKING:  # the testbed is only imported for dry runs and tests
     from commsnav.drivers.testbed import EmulatedRoboClaw, EmulatedXBee
 
-FloatArray = npt.NDArray[np.float64]
 
 
 def parse_pose(spec: str) -> tuple[str, int | None]:

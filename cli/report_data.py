@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from commsnav.cli.runs_io import FloatArray, TrialLog, read_run
+from commsnav.cli.runs_io import TrialLog, read_run
 from commsnav.core import metrics
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import CommsnavError
 from commsnav.core.loader import load_mission
 from commsnav.core.mission import Mission

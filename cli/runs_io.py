@@ -14,15 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from commsnav.cli.files import read_json
 from commsnav.cli.runlog import BASE_COLUMNS, ROUTE_COLUMNS
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.errors import DataError
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 TRIAL_DIR = re.compile(r"trial-\d+$")
 NUMERIC = ("t", "x", "y", "waypoint", "speed", "stalled", "failed")

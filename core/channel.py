@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.special import erf
 
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
 
 _LN10 = math.log(10.0)
 _MIN_DISTANCE = 0.05  # metres; closer pairs are treated as this far (log-distance is singular at 0)

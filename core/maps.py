@@ -23,7 +23,7 @@ from shapely import affinity
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
 
 THIN_WALL_THICKNESS = 0.05  # metres removed from free space around a thin wall
 

@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-
+from commsnav.core.arrays import FloatArray
 
 RATE_TOLERANCE = 1e-5  # the log keeps 5 decimals: a rate this close to a_min meets it
 

@@ -8,9 +8,8 @@ split adds up to the flow's ``time_below``.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
 
 
 def time_below_near(

@@ -24,13 +24,11 @@ from dataclasses import dataclass
 
 import clarabel
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.stats import norm
 
 from commsnav.core import routing_checks
-
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
 
 SLACK_CAP = 1.0  # s <= 1 keeps degenerate problems bounded (never binds for rates in [0, 1])
 FEAS_TOL = 1e-7  # feasible when s >= margin - FEAS_TOL (solver accuracy is ~1e-8)

@@ -25,11 +25,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.stats import norm
 
+from commsnav.core.arrays import BoolArray, FloatArray
+
 if TYPE_CHECKING:
     from commsnav.core.routing import RoutingSolver, RoutingSpec
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 CUT_TOL = 1e-6  # reject only when the bound misses by more than this (>> solver accuracy)
 _FULL_ENUM_FREE = 8  # enumerate all 2^free cuts up to this (cost ~0.2 ms, 20% of a solve)

@@ -15,8 +15,8 @@ from typing import Any
 
 import cvxpy as _cvxpy
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.routing import (
     FEAS_TOL,
     SLACK_CAP,
@@ -27,7 +27,6 @@ from commsnav.core.routing import (
 )
 from commsnav.core.routing_checks import bottleneck, margins
 
-FloatArray = npt.NDArray[np.float64]
 cp: Any = _cvxpy  # cvxpy ships no usable type information
 _OK = frozenset({cp.OPTIMAL, cp.OPTIMAL_INACCURATE})
 

@@ -42,14 +42,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import serial
 from basicmicro import Basicmicro
 from basicmicro.exceptions import BasicmicroError
 
+from commsnav.core.arrays import FloatArray
 from commsnav.drivers.errors import HardwareError
 
-FloatArray = npt.NDArray[np.float64]
 # basicmicro logs every failed attempt; the errors raised here say what matters
 logging.getLogger("basicmicro").addHandler(logging.NullHandler())
 DEFAULT_ADDRESS = 0x80

@@ -26,11 +26,9 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.drivers.errors import HardwareError
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class Odometer(Protocol):

@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.control.curator import CuratorState, curate, start_curator
 from commsnav.core.control.dual_routing import (
     DualParams,
@@ -39,8 +39,6 @@ from commsnav.core.control.navigation import (
     velocity,
 )
 from commsnav.core.control.rates import EvaluatedRates, RateModel
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)

@@ -52,14 +52,11 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.control.messages import NeighbourMessage, RoutingFields
 from commsnav.core.routing import Flow
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 MatricesFn = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 
 NEVER_HEARD = 1_000_000

@@ -44,12 +44,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.control.dual_routing import LocalFlows, RoutingState, recent_neighbours
 from commsnav.core.control.rates import RateModel
 
-FloatArray = npt.NDArray[np.float64]
 ObstacleFn = Callable[[FloatArray], tuple[float, FloatArray]]
 
 

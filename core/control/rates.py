@@ -11,9 +11,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
+
 MatricesFn = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 
 

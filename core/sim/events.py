@@ -26,12 +26,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.mission import Mission, PointTrigger, StallEvent, TimeTrigger
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 TIME_EPS = 1e-9
 EventKind = Literal["motor_stall", "failure"]

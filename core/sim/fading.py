@@ -45,11 +45,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.channel import ChannelModel
-
-FloatArray = npt.NDArray[np.float64]
 
 DEFAULT_FEATURES = 128
 

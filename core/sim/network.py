@@ -41,11 +41,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 
 DEFAULT_QUEUE_CAP = 200
 SHARE_TOL = 1e-6  # a node's shares may sum to 1 + SHARE_TOL (solver round-off)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
 from commsnav.core.mission import Mission
 from commsnav.core.sim.events import EventState, resolve_events, update_events
@@ -25,10 +25,6 @@ from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork, SlidingR
 from commsnav.core.sim.task import resolve_task, start_progress, update_progress
 from commsnav.core.sim.world import NO_CONTACT, World
 from commsnav.core.team import flow_labels, routing_spec
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

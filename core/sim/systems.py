@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.control import centralized as central
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.control.dual_routing import DualParams, local_flows, network_margins
@@ -32,8 +32,6 @@ from commsnav.core.mission import Mission
 from commsnav.core.sim.runner import TeamOutput
 from commsnav.core.team import routing_spec
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 SystemName = Literal["hybrid", "centralized", "distributed"]
 SYSTEMS: tuple[SystemName, ...] = ("hybrid", "centralized", "distributed")
 

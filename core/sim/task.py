@@ -5,11 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.mission import Mission
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

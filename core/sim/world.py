@@ -11,12 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.maps import Map
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 def integrate(x: FloatArray, u: FloatArray, dt: float, max_speed: FloatArray) -> FloatArray:

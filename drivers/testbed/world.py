@@ -15,14 +15,12 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import Clock, MonotonicClock
 from commsnav.drivers.localisation import send_pose
 from commsnav.drivers.testbed.roboclaw import EmulatedRoboClaw
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass
