@@ -28,7 +28,7 @@ import numpy as np
 
 from commsnav.core.channel import FinkChannel
 from commsnav.core.routing import Flow, RoutingResult, RoutingSolver, RoutingSpec
-from commsnav.core.routing_oracle import DppRoutingSolver, solve_cvxpy
+from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
 
 CHANNEL = FinkChannel(variance="saturating")
 Mats = list[tuple[np.ndarray, np.ndarray]]

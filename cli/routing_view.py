@@ -10,7 +10,7 @@ from rich.table import Table
 from commsnav.cli.common import console
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
-from commsnav.core.routing import RoutingSolver
+from commsnav.core.routing.solver import RoutingSolver
 from commsnav.core.team import flow_names, routing_spec
 
 ROUTE_THRESHOLD = 0.01  # alpha shares below this are not shown as routes
@@ -51,7 +51,8 @@ def start_routing(mission: Mission, mean: np.ndarray, var: np.ndarray) -> dict[s
         "slack": float(result.slack),
         "confidence": spec.confidence,
         "z": spec.z,
-        "status": result.status,
+        "status": str(result.status),
+        "solver_status": result.solver_status,
         "flows": flows,
         "binding": binding,
     }

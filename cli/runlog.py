@@ -35,7 +35,7 @@ def columns(flow_labels: Sequence[str]) -> list[str]:
 def versions() -> dict[str, str]:
     """Versions of commsnav and the libraries that shape results."""
     out = {"python": platform.python_version()}
-    for pkg in ("commsnav", "numpy", "scipy", "cvxpy", "clarabel", "ompl", "shapely"):
+    for pkg in ("commsnav", "numpy", "scipy", "clarabel", "ompl", "shapely"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:

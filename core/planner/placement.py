@@ -46,7 +46,7 @@ from shapely.ops import nearest_points
 from commsnav.core.planner.patrol_route import PATH_TOL, PatrolRoute, geodesic_distances
 from commsnav.core.planner.rrt import TeamChart
 from commsnav.core.planner.validity import Validity
-from commsnav.core.routing_checks import feasible_batch
+from commsnav.core.routing.solver import feasible_batch
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

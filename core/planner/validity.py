@@ -29,7 +29,8 @@ import shapely
 
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
-from commsnav.core.routing import RoutingResult, RoutingSolver, RoutingSpec
+from commsnav.core.routing import RoutingResult, RoutingSpec
+from commsnav.core.routing.solver import RoutingSolver
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

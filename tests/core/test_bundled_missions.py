@@ -5,7 +5,7 @@ import pytest
 
 from commsnav.core.loader import bundled_missions, load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.core.routing_oracle import solve_cvxpy
+from commsnav.core.routing.oracle import solve_cvxpy
 from commsnav.core.team import routing_spec
 
 

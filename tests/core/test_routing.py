@@ -10,11 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import norm
 
-from commsnav.core import routing
 from commsnav.core.channel import FinkChannel
-from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
-from commsnav.core.routing_checks import feasible_batch
-from commsnav.core.routing_oracle import DppRoutingSolver, solve_cvxpy
+from commsnav.core.routing import Flow, RoutingOutcome, RoutingSolver, RoutingSpec
+from commsnav.core.routing import solver as routing
+from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
+from commsnav.core.routing.solver import feasible_batch
 
 FINK = FinkChannel(variance="saturating")  # the thesis channel, saturating variance
 
@@ -82,8 +82,8 @@ def test_hot_path_agrees_with_cvxpy_oracle(case: tuple[RoutingSpec, np.ndarray])
     mean, var = fink(pos)
     hot = solver_for(spec).solve(mean, var)
     ref = solve_cvxpy(spec, mean, var)
-    assert hot.status in ("Solved", "AlmostSolved"), hot.status
-    assert ref.status in ("optimal", "optimal_inaccurate"), ref.status
+    assert hot.status.solved and hot.solver_status in ("Solved", "AlmostSolved"), hot.solver_status
+    assert ref.status.solved and ref.solver_status in ("optimal", "optimal_inaccurate"), ref.solver_status
     assert hot.slack == pytest.approx(ref.slack, abs=1e-6 * max(1.0, abs(ref.slack)))
     if abs(ref.slack) > 1e-5:  # the verdict at margin 0 is only defined away from the tie
         assert hot.feasible == ref.feasible == (ref.slack >= 0)
@@ -107,7 +107,7 @@ def test_direct_link_has_the_closed_form_slack() -> None:
     mean, var = fink(line([0, 3]))
     res = RoutingSolver(spec).solve(mean, var)
     expected = mean[0, 1] - norm.ppf(0.9) * math.sqrt(var[0, 1]) - 0.5  # alpha_01 = 1
-    assert res.feasible and res.status == "Solved"
+    assert res.feasible and res.status == RoutingOutcome.OPTIMAL and res.solver_status == "Solved"
     assert res.slack == pytest.approx(expected, abs=1e-7)
     assert res.alpha[0, 1, 0] == pytest.approx(1.0, abs=1e-6)
     assert not RoutingSolver(spec).solve(mean, var, margin=expected + 0.01).feasible
@@ -177,12 +177,13 @@ def test_failures_are_results_not_exceptions(monkeypatch: pytest.MonkeyPatch) ->
     bad[1, 2] = np.nan
     solver = RoutingSolver(spec)
     res = solver.solve(bad, var)
-    assert not res.feasible and res.status == "InvalidInput" and math.isnan(res.slack)
+    assert not res.feasible and res.status == RoutingOutcome.INVALID_INPUT and math.isnan(res.slack)
     assert not solver.feasible(bad, var) and solver.stats.failures == 2
-    assert solve_cvxpy(spec, bad, var).status == "InvalidInput"
-    assert DppRoutingSolver(spec).solve(bad, var).status == "InvalidInput"
+    assert solve_cvxpy(spec, bad, var).status == RoutingOutcome.INVALID_INPUT
+    assert DppRoutingSolver(spec).solve(bad, var).status == RoutingOutcome.INVALID_INPUT
     short = RoutingSolver(spec, max_iter=2).solve(mean, var)
-    assert not short.feasible and short.status == "MaxIterations"
+    assert not short.feasible and short.status == RoutingOutcome.SOLVER_ERROR
+    assert short.solver_status == "MaxIterations"
     assert solver.solve(mean, var).feasible  # the persistent solver recovers
 
     def boom(*_: object) -> None:
@@ -190,7 +191,8 @@ def test_failures_are_results_not_exceptions(monkeypatch: pytest.MonkeyPatch) ->
 
     monkeypatch.setattr(routing.clarabel, "DefaultSolver", boom)
     crashed = RoutingSolver(spec).solve(mean, var)
-    assert not crashed.feasible and crashed.status == "Exception:RuntimeError"
+    assert not crashed.feasible and crashed.status == RoutingOutcome.SOLVER_ERROR
+    assert crashed.solver_status == "Exception:RuntimeError"
 
 
 def test_bad_specs_and_shapes_are_rejected() -> None:
@@ -228,8 +230,8 @@ def test_precheck_results_carry_a_status_and_a_valid_routing() -> None:
     solver = RoutingSolver(spec, warm=False)
     mean, var = fink(line([0, 5, 10, 15, 20]))
     tree = solver.solve(mean, var, 0.05, precheck=True)
-    assert tree.status == "precheck:tree" and tree.feasible and tree.slack == 0.05
+    assert tree.status == RoutingOutcome.CERTIFIED and tree.feasible and tree.slack == 0.05
     check_constraints(spec, tree, mean, var)
     cut = solver.solve(*fink(line([0, 5, 10, 15, 60])), 0.0, precheck=True)
-    assert cut.status == "precheck:cut" and not cut.feasible
+    assert cut.status == RoutingOutcome.CUT_REJECTED and not cut.feasible
     assert cut.binding is not None and cut.binding.node == 3 and cut.binding.shortfall > 0

@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import norm
 
-from commsnav.core import routing_checks as rc
 from commsnav.core.channel import FinkChannel
-from commsnav.core.routing import FEAS_TOL, Flow, RoutingSolver, RoutingSpec
+from commsnav.core.routing import FEAS_TOL, Flow, RoutingOutcome, RoutingSolver, RoutingSpec
+from commsnav.core.routing import checks as rc
 
 FINK = FinkChannel(variance="saturating")  # the thesis channel, saturating variance
 
@@ -94,7 +94,7 @@ def test_tree_certificate_never_accepts_an_infeasible_formation(case: Case) -> N
     if alpha is not None:
         assert res.feasible and res.slack >= margin - FEAS_TOL
         assert satisfied(spec, alpha, mean, var, margin)
-    if res.status == "Solved" and res.slack > margin + 1e-6:  # the optimum's own split
+    if res.status == RoutingOutcome.OPTIMAL and res.slack > margin + 1e-6:  # the optimum's own split
         plans = [rc.plan_from_alpha(res.alpha[:, :, k]) for k in range(len(spec.flows))]
         warm = rc.certify(solver._checks, mean, var, margin, plans)
         assert warm is None or satisfied(spec, warm, mean, var, margin)

@@ -2,7 +2,7 @@
 
 The oracle shares nothing with the planner's checks: the route is re-sampled from the plan's
 own waypoints every 0.1 m with numpy, geometry is plain shapely (containment, distances),
-and the routing is the cvxpy statement of :mod:`commsnav.core.routing_oracle`.
+and the routing is the cvxpy statement of :mod:`commsnav.core.routing.oracle`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from shapely.geometry import LineString, Point
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission
-from commsnav.core.routing_oracle import DppRoutingSolver
+from commsnav.core.routing.oracle import DppRoutingSolver
 from commsnav.core.team import routing_spec
 
 TOL = 1e-6

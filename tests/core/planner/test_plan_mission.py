@@ -2,7 +2,7 @@
 
 The oracle shares nothing with :mod:`commsnav.core.planner.validity`: geometry with plain
 shapely distances and containment, robot separation by dense sampling, and the routing with
-the cvxpy statement of :mod:`commsnav.core.routing_oracle` (not the Clarabel hot path).
+the cvxpy statement of :mod:`commsnav.core.routing.oracle` (not the Clarabel hot path).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from shapely.geometry import LineString, Point
 from commsnav.core.errors import InfeasibleError, PlanningError
 from commsnav.core.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission
-from commsnav.core.routing_oracle import DppRoutingSolver, solve_cvxpy
+from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
 from commsnav.core.team import routing_spec
 
 TOL = 1e-6

@@ -13,7 +13,7 @@ from commsnav.core.planner import _roots
 from commsnav.core.planner.goal import find_goal_formations, shortest_path
 from commsnav.core.planner.rrt import team_chart
 from commsnav.core.planner.validity import Validity
-from commsnav.core.routing_oracle import solve_cvxpy
+from commsnav.core.routing.oracle import solve_cvxpy
 from commsnav.core.team import routing_spec
 
 

@@ -19,17 +19,12 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 from scipy.stats import norm
 
 from commsnav.core.arrays import BoolArray, FloatArray
-
-if TYPE_CHECKING:
-    from commsnav.core.routing import RoutingSolver, RoutingSpec
-
+from commsnav.core.routing.spec import RoutingSpec
 
 CUT_TOL = 1e-6  # reject only when the bound misses by more than this (>> solver accuracy)
 _FULL_ENUM_FREE = 8  # enumerate all 2^free cuts up to this (cost ~0.2 ms, 20% of a solve)
@@ -373,25 +368,3 @@ def bottleneck(spec: RoutingSpec, chance_dual: FloatArray, share_dual: FloatArra
     scores = np.where(active, share_dual, -np.inf)
     node = int(np.argmax(scores))
     return k, (node if scores[node] > 1e-6 else src[k])
-
-
-def feasible_batch(solver: RoutingSolver, means: FloatArray, variances: FloatArray,
-                   margin: float = 0.0, stop_early: bool = False) -> npt.NDArray[np.bool_]:
-    """Feasibility of B formations (e.g. points along a planner segment), cheap checks first.
-
-    Args:
-        solver: the team's routing solver (its stats are updated).
-        means: (B, N, N) expected rates.
-        variances: (B, N, N) variances.
-        margin: required margin on s.
-        stop_early: stop at the first infeasible formation; later entries stay False.
-
-    Returns:
-        (B,) verdicts.
-    """
-    out = np.zeros(means.shape[0], dtype=bool)
-    for b in range(means.shape[0]):
-        out[b] = solver.feasible(means[b], variances[b], margin)
-        if stop_early and not out[b]:
-            break
-    return out

@@ -1,6 +1,6 @@
 """The robust routing SOCP stated literally in cvxpy: the oracle for the Clarabel hot path.
 
-Deliberately independent of :mod:`commsnav.core.routing`'s index structure: every ordered pair
+Deliberately independent of :mod:`.solver`'s index structure: every ordered pair
 i != j of every flow is a variable (including the flows into a source and out of a destination
 that the hot path drops), written as (N, N) matrices with the equations of paper section 3.1.
 :func:`solve_cvxpy` rebuilds the problem every call; :class:`DppRoutingSolver` compiles it once
@@ -13,28 +13,35 @@ import math
 import warnings
 from typing import Any
 
-import cvxpy as _cvxpy
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
-from commsnav.core.routing import (
+from commsnav.core.routing.checks import bottleneck, margins
+from commsnav.core.routing.spec import (
     FEAS_TOL,
     SLACK_CAP,
     Binding,
+    RoutingOutcome,
     RoutingResult,
     RoutingSpec,
     failed_result,
 )
-from commsnav.core.routing_checks import bottleneck, margins
 
-cp: Any = _cvxpy  # cvxpy ships no usable type information
-_OK = frozenset({cp.OPTIMAL, cp.OPTIMAL_INACCURATE})
+_OUTCOMES = {"optimal": RoutingOutcome.OPTIMAL, "optimal_inaccurate": RoutingOutcome.INACCURATE}
+
+
+def _cvxpy() -> Any:
+    """cvxpy, imported on first use: only the oracle needs it (it ships no usable types)."""
+    import cvxpy
+
+    return cvxpy
 
 
 class _Statement:
     """cvxpy problem of the spec with rates R and scaled deviations ZSD = z sqrt(V)."""
 
     def __init__(self, spec: RoutingSpec, rate: Any, zsd: Any) -> None:
+        cp = self.cp = _cvxpy()
         n, k_count = spec.n, len(spec.flows)
         self.spec = spec
         self.alpha = [cp.Variable((n, n), nonneg=True) for _ in range(k_count)]
@@ -67,13 +74,13 @@ class _Statement:
         try:
             with warnings.catch_warnings():  # "may be inaccurate": the status says it
                 warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL)
+                self.problem.solve(solver=self.cp.CLARABEL)
         except Exception as exc:  # noqa: BLE001 - a solver failure is a result, not a crash
-            return failed_result(self.spec, f"Exception:{type(exc).__name__}")
+            return failed_result(self.spec, RoutingOutcome.SOLVER_ERROR, f"Exception:{type(exc).__name__}")
         status = str(self.problem.status)
         s = self.s.value
-        if status not in _OK or s is None or not math.isfinite(float(s)):
-            return failed_result(self.spec, status)
+        if status not in _OUTCOMES or s is None or not math.isfinite(float(s)):
+            return failed_result(self.spec, RoutingOutcome.SOLVER_ERROR, status)
         spec, n = self.spec, self.spec.n
         alpha = np.clip(np.stack([np.asarray(al.value) for al in self.alpha], axis=2), 0.0, 1.0)
         alpha[np.arange(n), np.arange(n), :] = 0.0  # fixed to 0 by a constraint; drop noise
@@ -86,7 +93,8 @@ class _Statement:
             share = share + np.asarray(self.receive.dual_value, dtype=np.float64)
         slack = float(s)
         binding = Binding(*bottleneck(spec, lam, share), margin - slack)
-        return RoutingResult(slack >= margin - FEAS_TOL, slack, alpha, a, sd, binding, status)
+        return RoutingResult(slack >= margin - FEAS_TOL, slack, alpha, a, sd, binding, _OUTCOMES[status],
+                             status)
 
 
 def _inputs(spec: RoutingSpec, mean: FloatArray, var: FloatArray
@@ -113,7 +121,7 @@ def solve_cvxpy(spec: RoutingSpec, mean: FloatArray, var: FloatArray, margin: fl
     """
     data = _inputs(spec, mean, var)
     if data is None:
-        return failed_result(spec, "InvalidInput")
+        return failed_result(spec, RoutingOutcome.INVALID_INPUT)
     return _Statement(spec, data[0], data[1]).run(np.asarray(mean), np.asarray(var), margin)
 
 
@@ -128,6 +136,7 @@ class DppRoutingSolver:
         """
         self.spec = spec
         n = spec.n
+        cp = _cvxpy()
         self._rate = cp.Parameter((n, n), nonneg=True)
         self._zsd = cp.Parameter((n, n), nonneg=True)  # z sqrt(var) as one Parameter
         self._stmt = _Statement(spec, self._rate, self._zsd)
@@ -147,6 +156,6 @@ class DppRoutingSolver:
         """
         data = _inputs(self.spec, mean, var)
         if data is None or (data[0] < 0).any():
-            return failed_result(self.spec, "InvalidInput")
+            return failed_result(self.spec, RoutingOutcome.INVALID_INPUT)
         self._rate.value, self._zsd.value = data
         return self._stmt.run(np.asarray(mean), np.asarray(var), margin)

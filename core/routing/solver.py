@@ -19,111 +19,25 @@ the tests compare). The sparse structure depends only on (n, flows): it is built
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
-from scipy.stats import norm
 
-from commsnav.core import routing_checks
-from commsnav.core.arrays import FloatArray
+from commsnav.core.arrays import BoolArray, FloatArray
+from commsnav.core.routing import checks as routing_checks
+from commsnav.core.routing.spec import (
+    FEAS_TOL,
+    SLACK_CAP,
+    Binding,
+    RoutingOutcome,
+    RoutingResult,
+    RoutingSpec,
+    failed_result,
+)
 
-SLACK_CAP = 1.0  # s <= 1 keeps degenerate problems bounded (never binds for rates in [0, 1])
-FEAS_TOL = 1e-7  # feasible when s >= margin - FEAS_TOL (solver accuracy is ~1e-8)
-_OK_STATUSES = frozenset({"Solved", "AlmostSolved"})
-
-
-@dataclass(frozen=True)
-class Flow:
-    """An end-to-end flow between robot indices.
-
-    Attributes:
-        source: index of the sending robot.
-        destination: index of the receiving robot.
-        a_min: required end-to-end rate, normalised to [0, 1].
-    """
-
-    source: int
-    destination: int
-    a_min: float
-
-
-@dataclass(frozen=True)
-class RoutingSpec:
-    """What is fixed for a team: size, flows, confidence and the receive-share option.
-
-    Attributes:
-        n: number of robots (nodes).
-        flows: the flows, each with its own source, destination and a_min.
-        confidence: probability 1 - epsilon of meeting each margin (eq. 4), in (0.5, 1).
-        receive_bound: also bound the receive share sum_{j,k} alpha_ji^k <= 1.
-    """
-
-    n: int
-    flows: tuple[Flow, ...]
-    confidence: float
-    receive_bound: bool = False
-
-    def __post_init__(self) -> None:
-        """Reject bad input (a flipped cone, a self flow, out-of-range indices)."""
-        if self.n < 2 or not self.flows:
-            raise ValueError("a routing problem needs at least 2 nodes and 1 flow")
-        if not 0.5 < self.confidence < 1.0:
-            raise ValueError("confidence must lie in (0.5, 1); z <= 0 would flip the cone")
-        for f in self.flows:
-            if not (0 <= f.source < self.n and 0 <= f.destination < self.n):
-                raise ValueError(f"flow {f} refers to a node outside 0..{self.n - 1}")
-            if f.source == f.destination:
-                raise ValueError(f"flow {f} has the same source and destination")
-            if not math.isfinite(f.a_min):
-                raise ValueError(f"flow {f} has a non-finite a_min")
-
-    @property
-    def z(self) -> float:
-        """The z = Phi^-1(confidence) of eq. 5, in standard deviations."""
-        return float(norm.ppf(self.confidence))
-
-
-@dataclass(frozen=True)
-class Binding:
-    """The constraint that limits the routing: "flow k fails at node i by shortfall".
-
-    Attributes:
-        flow: index of the flow into ``RoutingSpec.flows``.
-        node: the bottleneck node (rule: :func:`routing_checks.bottleneck`).
-        shortfall: margin - s, how much more source rate is needed (> 0 when infeasible,
-            <= 0 is the surplus when feasible).
-    """
-
-    flow: int
-    node: int
-    shortfall: float
-
-
-@dataclass(frozen=True)
-class RoutingResult:
-    """Outcome of one routing solve.
-
-    Attributes:
-        feasible: the solver succeeded (Solved or AlmostSolved) and s >= margin - ``FEAS_TOL``.
-        slack: s, the robust surplus at the sources; nan on solver failure.
-        alpha: (N, N, K) routing variables, clipped to [0, 1].
-        margin_mean: (N, K) mean margins a_i^k (eq. 1), 0 rows for destinations.
-        margin_std: (N, K) standard deviations of the margins.
-        binding: the bottleneck (tightest constraint when feasible); None on failure and for
-            "precheck:tree" results.
-        status: solver status ("Solved", "MaxIterations", "InvalidInput", "precheck:cut"...).
-    """
-
-    feasible: bool
-    slack: float
-    alpha: FloatArray
-    margin_mean: FloatArray
-    margin_std: FloatArray
-    binding: Binding | None
-    status: str
+_OUTCOMES = {"Solved": RoutingOutcome.OPTIMAL, "AlmostSolved": RoutingOutcome.INACCURATE}
 
 
 @dataclass
@@ -149,13 +63,6 @@ class RoutingStats:
     def as_dict(self) -> dict[str, int]:
         """Return the counters as a plain dict."""
         return dict(vars(self))
-
-
-def failed_result(spec: RoutingSpec, status: str) -> RoutingResult:
-    """A result for a solver failure: infeasible, nan slack, zero routing."""
-    n, k = spec.n, len(spec.flows)
-    zeros = np.zeros((n, k))
-    return RoutingResult(False, math.nan, np.zeros((n, n, k)), zeros, zeros.copy(), None, status)
 
 
 class RoutingSolver:
@@ -283,9 +190,9 @@ class RoutingSolver:
             mean: (N, N) expected rates, zero diagonal.
             var: (N, N) rate variances, zero diagonal.
             margin: required planning margin on s.
-            precheck: try the cheap checks first; a cut rejection returns status
-                "precheck:cut" (slack = an upper bound on s, binding from the cut, no
-                routing), a certificate returns "precheck:tree" (slack = margin, a lower
+            precheck: try the cheap checks first; a cut rejection returns
+                ``CUT_REJECTED`` (slack = an upper bound on s, binding from the cut, no
+                routing), a certificate returns ``CERTIFIED`` (slack = margin, a lower
                 bound on s, with its routing).
 
         Returns:
@@ -303,19 +210,19 @@ class RoutingSolver:
         data = self._fill(mean, var)
         if data is None:
             self.stats.failures += 1
-            return failed_result(self.spec, "InvalidInput")
+            return failed_result(self.spec, RoutingOutcome.INVALID_INPUT)
         try:
             sol = self._run(data)
-            if str(sol.status) not in _OK_STATUSES and self._persistent:
+            if str(sol.status) not in _OUTCOMES and self._persistent:
                 sol = self._new_solver(data).solve()  # retry equilibrated on this data
             status, x, zd = str(sol.status), np.asarray(sol.x), np.asarray(sol.z)
         except Exception as exc:  # noqa: BLE001 - a solver panic must not reach the planner
             self._solver = None
             self.stats.failures += 1
-            return failed_result(self.spec, f"Exception:{type(exc).__name__}")
-        if status not in _OK_STATUSES or not np.isfinite(x).all():
+            return failed_result(self.spec, RoutingOutcome.SOLVER_ERROR, f"Exception:{type(exc).__name__}")
+        if status not in _OUTCOMES or not np.isfinite(x).all():
             self.stats.failures += 1
-            return failed_result(self.spec, status)
+            return failed_result(self.spec, RoutingOutcome.SOLVER_ERROR, status)
         n, k = self.spec.n, len(self.spec.flows)
         alpha = np.zeros((n, n, k))
         alpha[self._ei, self._ej, self._ek] = np.clip(x[: self._nv], 0.0, 1.0)
@@ -326,7 +233,8 @@ class RoutingSolver:
         flow, node = routing_checks.bottleneck(self.spec, lam, share)
         binding = Binding(flow, node, margin - slack)
         self._last_alpha, self._plans = alpha, None
-        return RoutingResult(slack >= margin - FEAS_TOL, slack, alpha, a, sd, binding, status)
+        return RoutingResult(slack >= margin - FEAS_TOL, slack, alpha, a, sd, binding, _OUTCOMES[status],
+                             status)
 
     def _precheck(self, mean: FloatArray, var: FloatArray, margin: float
                   ) -> RoutingResult | None:
@@ -334,13 +242,13 @@ class RoutingSolver:
         if cut is not None:
             self.stats.cut_rejections += 1
             bind = Binding(cut.flows[0], cut.node, cut.shortfall / len(cut.flows))
-            r = failed_result(self.spec, "precheck:cut")
+            r = failed_result(self.spec, RoutingOutcome.CUT_REJECTED, "cut")
             return dataclasses.replace(r, slack=margin - bind.shortfall, binding=bind)
         alpha = self._certificate(mean, var, margin)
         if alpha is None:
             return None
         a, sd = routing_checks.margins(self.spec, alpha, mean, var)
-        return RoutingResult(True, margin, alpha, a, sd, None, "precheck:tree")
+        return RoutingResult(True, margin, alpha, a, sd, None, RoutingOutcome.CERTIFIED, "tree")
 
     def _certificate(self, mean: FloatArray, var: FloatArray, margin: float
                      ) -> FloatArray | None:
@@ -392,3 +300,25 @@ class RoutingSolver:
             raise ValueError(f"mean and var must have shape {shape}, got {m.shape}, {v.shape}")
         return m, v
 
+
+
+def feasible_batch(solver: RoutingSolver, means: FloatArray, variances: FloatArray,
+                   margin: float = 0.0, stop_early: bool = False) -> BoolArray:
+    """Feasibility of B formations (e.g. points along a planner segment), cheap checks first.
+
+    Args:
+        solver: the team's routing solver (its stats are updated).
+        means: (B, N, N) expected rates.
+        variances: (B, N, N) variances.
+        margin: required margin on s.
+        stop_early: stop at the first infeasible formation; later entries stay False.
+
+    Returns:
+        (B,) verdicts.
+    """
+    out = np.zeros(means.shape[0], dtype=bool)
+    for b in range(means.shape[0]):
+        out[b] = solver.feasible(means[b], variances[b], margin)
+        if stop_early and not out[b]:
+            break
+    return out

@@ -1,0 +1,154 @@
+"""What a robust routing problem is and what a solve returns; imports no solver.
+
+:class:`Flow` and :class:`RoutingSpec` state the problem of paper section 3.1 (eq. 4-6) for a
+team; :class:`RoutingResult` is the outcome of one solve, whichever solver produced it
+(:mod:`.solver`, the Clarabel hot path; :mod:`.oracle`, the cvxpy statement), with a closed
+:class:`RoutingOutcome` to branch on and the solver's raw status beside it. The robot's
+controller needs :class:`Flow` only, so importing this module loads no solver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from scipy.stats import norm
+
+from commsnav.core.arrays import FloatArray
+
+SLACK_CAP = 1.0  # s <= 1 keeps degenerate problems bounded (never binds for rates in [0, 1])
+FEAS_TOL = 1e-7  # feasible when s >= margin - FEAS_TOL (solver accuracy is ~1e-8)
+
+
+class RoutingOutcome(StrEnum):
+    """How a routing result was obtained (closed: callers branch on these values).
+
+    Attributes:
+        OPTIMAL: the SOCP was solved to optimality; ``slack`` is the optimum.
+        INACCURATE: the solver stopped close to the optimum (Clarabel ``AlmostSolved``, cvxpy
+            ``optimal_inaccurate``); ``slack`` is usable.
+        CUT_REJECTED: the cut bound proved s < margin without a solve; ``slack`` is an upper
+            bound on s and there is no routing.
+        CERTIFIED: a verified routing with s = margin was found without a solve (warm plan or
+            tree certificate); ``slack`` is a lower bound on s.
+        INVALID_INPUT: non-finite rates or negative variances; nothing was solved.
+        SOLVER_ERROR: the solver failed (iteration limit, numerical trouble, an exception).
+    """
+
+    OPTIMAL = "optimal"
+    INACCURATE = "inaccurate"
+    CUT_REJECTED = "cut-rejected"
+    CERTIFIED = "certified"
+    INVALID_INPUT = "invalid-input"
+    SOLVER_ERROR = "solver-error"
+
+    @property
+    def solved(self) -> bool:
+        """The slack is the SOCP's optimum (to solver accuracy)."""
+        return self in (RoutingOutcome.OPTIMAL, RoutingOutcome.INACCURATE)
+
+
+@dataclass(frozen=True)
+class Flow:
+    """An end-to-end flow between robot indices.
+
+    Attributes:
+        source: index of the sending robot.
+        destination: index of the receiving robot.
+        a_min: required end-to-end rate, normalised to [0, 1].
+    """
+
+    source: int
+    destination: int
+    a_min: float
+
+
+@dataclass(frozen=True)
+class RoutingSpec:
+    """What is fixed for a team: size, flows, confidence and the receive-share option.
+
+    Attributes:
+        n: number of robots (nodes).
+        flows: the flows, each with its own source, destination and a_min.
+        confidence: probability 1 - epsilon of meeting each margin (eq. 4), in (0.5, 1).
+        receive_bound: also bound the receive share sum_{j,k} alpha_ji^k <= 1.
+    """
+
+    n: int
+    flows: tuple[Flow, ...]
+    confidence: float
+    receive_bound: bool = False
+
+    def __post_init__(self) -> None:
+        """Reject bad input (a flipped cone, a self flow, out-of-range indices)."""
+        if self.n < 2 or not self.flows:
+            raise ValueError("a routing problem needs at least 2 nodes and 1 flow")
+        if not 0.5 < self.confidence < 1.0:
+            raise ValueError("confidence must lie in (0.5, 1); z <= 0 would flip the cone")
+        for f in self.flows:
+            if not (0 <= f.source < self.n and 0 <= f.destination < self.n):
+                raise ValueError(f"flow {f} refers to a node outside 0..{self.n - 1}")
+            if f.source == f.destination:
+                raise ValueError(f"flow {f} has the same source and destination")
+            if not math.isfinite(f.a_min):
+                raise ValueError(f"flow {f} has a non-finite a_min")
+
+    @property
+    def z(self) -> float:
+        """The z = Phi^-1(confidence) of eq. 5, in standard deviations."""
+        return float(norm.ppf(self.confidence))
+
+
+@dataclass(frozen=True)
+class Binding:
+    """The constraint that limits the routing: "flow k fails at node i by shortfall".
+
+    Attributes:
+        flow: index of the flow into ``RoutingSpec.flows``.
+        node: the bottleneck node (rule: :func:`.checks.bottleneck`).
+        shortfall: margin - s, how much more source rate is needed (> 0 when infeasible,
+            <= 0 is the surplus when feasible).
+    """
+
+    flow: int
+    node: int
+    shortfall: float
+
+
+@dataclass(frozen=True)
+class RoutingResult:
+    """Outcome of one routing solve.
+
+    Attributes:
+        feasible: the outcome is solved or certified and s >= margin - ``FEAS_TOL``.
+        slack: s, the robust surplus at the sources; nan on solver failure.
+        alpha: (N, N, K) routing variables, clipped to [0, 1].
+        margin_mean: (N, K) mean margins a_i^k (eq. 1), 0 rows for destinations.
+        margin_std: (N, K) standard deviations of the margins.
+        binding: the bottleneck (tightest constraint when feasible); None on failure and for
+            certified results.
+        status: how the result was obtained (:class:`RoutingOutcome`).
+        solver_status: the solver's own status ("Solved", "MaxIterations", "optimal", ...), or
+            the check that decided ("cut", "tree"), or the exception's name.
+    """
+
+    feasible: bool
+    slack: float
+    alpha: FloatArray
+    margin_mean: FloatArray
+    margin_std: FloatArray
+    binding: Binding | None
+    status: RoutingOutcome
+    solver_status: str = ""
+
+
+def failed_result(spec: RoutingSpec, status: RoutingOutcome, solver_status: str = "") -> RoutingResult:
+    """A result without a routing: infeasible, nan slack, zero routing."""
+    n, k = spec.n, len(spec.flows)
+    zeros = np.zeros((n, k))
+    return RoutingResult(False, math.nan, np.zeros((n, n, k)), zeros, zeros.copy(), None, status,
+                         solver_status or str(status))
+
+
