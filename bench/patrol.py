@@ -18,12 +18,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from commsnav.core.loader import load_mission, resolve_mission
+from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.mission.loader import load_mission, resolve_mission
+from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import simulate
-from commsnav.core.sim.systems import Waypoints, make_team
-from commsnav.core.sim.task import resolve_task, start_progress, update_progress
+from commsnav.core.sim.systems import make_team
 
 
 def with_laps(ref: str, laps: int | None, root: Path) -> Path:
@@ -67,7 +68,7 @@ def main() -> None:
                               for rid, (x, y) in zip(patrol.support, group.positions, strict=True))
             print(f"  stations ({'fixed' if patrol.fixed else 'legs ' + str(group.legs)}): "
                   f"{where}; lowest slack {group.slack:.3f}, travel {group.travel:.1f} m")
-        wp = Waypoints(plans[0].times_array(), plans[0].formations_array(), plans[0].alpha_array())
+        wp = WaypointSchedule.from_plan(plans[0])
         team = make_team("hybrid", mission, wp)
         task = resolve_task(mission)
         progress = start_progress(task)

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from commsnav.core.errors import CommsnavError
-from commsnav.core.loader import bundled_missions, load_mission
+from commsnav.core.mission.loader import bundled_missions, load_mission
 from commsnav.core.planner import plan_mission
 
 

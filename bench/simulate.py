@@ -23,10 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from plan import open_mission  # noqa: E402
 
-from commsnav.core.loader import load_mission  # noqa: E402
+from commsnav.core.control.configs import WaypointSchedule  # noqa: E402
+from commsnav.core.mission.loader import load_mission  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
 from commsnav.core.sim.runner import simulate  # noqa: E402
-from commsnav.core.sim.systems import SYSTEMS, Waypoints, make_team  # noqa: E402
+from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
 
 
 def speed(
@@ -35,7 +36,7 @@ def speed(
     """(simulated seconds, wall seconds, speed-up) of one run."""
     mission = load_mission(mission_ref)
     plan = plan_mission(mission, seed=plan_seed)
-    wp = Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    wp = WaypointSchedule.from_plan(plan)
     team = make_team(system, mission, wp)  # type: ignore[arg-type]
     gen = simulate(mission, team, np.random.default_rng(0), duration)
     t0 = time.perf_counter()

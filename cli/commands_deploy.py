@@ -1,7 +1,7 @@
 """``commsnav deploy``: run one robot's onboard agent on its XBee radio and RoboClaw base.
 
-A parser and a presenter around :mod:`commsnav.cli.agent` (the loop) and
-:mod:`commsnav.cli.agent_setup` (opening hardware, the emulated team of ``--dry-run``).
+A parser and a presenter around :mod:`commsnav.deploy.agent` (the loop) and
+:mod:`commsnav.deploy.hardware` (opening hardware, the emulated team of ``--dry-run``).
 Exit codes: 0 finished, 2 bad input or a hardware problem (missing port, silent device, a
 device that stopped answering), 130 interrupted (Ctrl-C: the motors are stopped, the log
 kept). See docs/deploy.md.
@@ -19,16 +19,16 @@ from typing import Annotated, Any, NoReturn
 import typer
 
 from commsnav.cli import common
-from commsnav.cli.agent import Agent
-from commsnav.cli.agent_setup import EmulatedTeam, HardwareOptions, TeamRun, open_hardware, parse_pose
 from commsnav.cli.common import console, err_console
-from commsnav.cli.plan_io import read_plan
 from commsnav.core.errors import CommsnavError
-from commsnav.core.loader import load_mission
 from commsnav.core.mission import Mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner.plan import Plan
+from commsnav.deploy.agent import Agent
+from commsnav.deploy.hardware import EmulatedTeam, HardwareOptions, TeamRun, open_hardware, parse_pose
 from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import MonotonicClock, ScaledClock
+from commsnav.runlog.plans import read_plan
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")

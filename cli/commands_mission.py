@@ -12,8 +12,8 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console
-from commsnav.core.loader import load_mission
 from commsnav.core.mission import Mission, MissionSpec
+from commsnav.core.mission.loader import load_mission
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")

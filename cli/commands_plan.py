@@ -13,7 +13,7 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission
 from commsnav.core.planner import Progress as PlanProgress
 

@@ -13,11 +13,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.cli.report_data import RunSet, event_pairs, load_runs, recomputed_meta
 from commsnav.cli.report_figures import FigureFile, event_pairs_figure, rate_vs_distance, run_map
 from commsnav.cli.report_markdown import write_report
 from commsnav.cli.report_patrol import patrol_rate_map, patrol_rate_vs_distance
 from commsnav.cli.summary import print_summary, summarise
+from commsnav.runlog.analysis import RunSet, event_pairs, load_runs, recomputed_meta
 
 
 def register(app: typer.Typer) -> None:

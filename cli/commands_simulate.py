@@ -13,12 +13,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.cli.plan_io import read_plan
 from commsnav.cli.summary import print_summary, summarise
-from commsnav.cli.trials import TrialJob, run_trial
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.systems import SYSTEMS, SystemName
+from commsnav.runlog.plans import read_plan
+from commsnav.runlog.trials import TrialJob, run_trial
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")

@@ -10,11 +10,11 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import typer
 from rich.console import Console
 
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
+from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
 _WIDTH = None if sys.stdout.isatty() else 150
@@ -71,23 +71,6 @@ def run_guarded(app: typer.Typer, argv: list[str] | None = None) -> int:
         )
         return EXIT_INTERNAL
     return EXIT_OK
-
-
-def to_jsonable(value: Any) -> Any:
-    """Numpy arrays and scalars to plain JSON types, recursively."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.floating):
-        return float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 def print_json(value: Any) -> None:

@@ -26,11 +26,11 @@ from PIL import Image
 
 from commsnav.cli import draw
 from commsnav.cli.draw import crop
-from commsnav.cli.report_data import event_intervals
 from commsnav.cli.report_figures import ROBOT_COLOURS, WITH_EVENT, FigureFile, draw_goals
-from commsnav.cli.runs_io import TrialLog
 from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.mission import Mission
+from commsnav.runlog.analysis import event_intervals
+from commsnav.runlog.reader import TrialLog
 
 FRAME_STEP = 0.5  # s of simulated time per frame (2 frames per simulated second)
 MAX_FRAMES = 300

@@ -14,7 +14,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
 from commsnav.cli import draw
-from commsnav.cli.report_data import (
+from commsnav.core import metrics
+from commsnav.core.mission import Mission
+from commsnav.runlog.analysis import (
     DISTANCE_BIN,
     EventPair,
     Profile,
@@ -23,9 +25,7 @@ from commsnav.cli.report_data import (
     rate_by_distance,
     rate_by_time,
 )
-from commsnav.cli.runs_io import TrialLog
-from commsnav.core import metrics
-from commsnav.core.mission import Mission
+from commsnav.runlog.reader import TrialLog
 
 SYSTEM_COLOURS = {"hybrid": "#1f77b4", "centralized": "#ff7f0e", "distributed": "#7f7f7f"}
 WITH_EVENT, WITHOUT_EVENT = "#d62728", "#1f77b4"  # the paper's Fig. 1d/e: red with, blue without

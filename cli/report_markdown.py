@@ -8,9 +8,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from commsnav.cli.report_data import RunSet, event_description, event_intervals, recomputed_outcome
 from commsnav.cli.report_figures import FigureFile
-from commsnav.cli.runlog import versions
+from commsnav.runlog.analysis import RunSet, event_description, event_intervals, recomputed_outcome
+from commsnav.runlog.writer import versions
 
 
 def fmt(value: Any, digits: int = 2) -> str:

@@ -10,7 +10,6 @@ from matplotlib.colors import TwoSlopeNorm
 
 from commsnav.cli import draw
 from commsnav.cli.draw import crop
-from commsnav.cli.report_data import DISTANCE_BIN, RunSet, patrol_laps
 from commsnav.cli.report_figures import (
     FigureFile,
     a_min_line,
@@ -20,6 +19,7 @@ from commsnav.cli.report_figures import (
     save,
     system_colour,
 )
+from commsnav.runlog.analysis import DISTANCE_BIN, RunSet, patrol_laps
 
 HEX_SIZE = 0.5  # m, width of a hexagon of the rate map
 PATROL_CMAP = "RdYlGn"  # red below a_min, green above

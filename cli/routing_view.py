@@ -10,8 +10,8 @@ from rich.table import Table
 from commsnav.cli.common import console
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
+from commsnav.core.mission.team import flow_names, routing_spec
 from commsnav.core.routing.solver import RoutingSolver
-from commsnav.core.team import flow_names, routing_spec
 
 ROUTE_THRESHOLD = 0.01  # alpha shares below this are not shown as routes
 

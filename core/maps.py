@@ -1,6 +1,6 @@
 """The map: free space, walls for line-of-sight tests, named locations.
 
-Two sources give one :class:`Map` (the file reading lives in :mod:`commsnav.core.loader`):
+Two sources give one :class:`Map` (the file reading lives in :mod:`commsnav.core.mission.loader`):
 
 * a polygon description (``free`` regions unioned, ``obstacles`` and thin ``walls`` removed);
 * a ROS map_server occupancy grid (an image of cells with a resolution and origin).

@@ -222,7 +222,7 @@ def true_intervals(t: FloatArray, flag: npt.NDArray[np.bool_]) -> list[tuple[flo
 def patrol_visits(xy: FloatArray, points: FloatArray, tolerance: FloatArray | float) -> list[tuple[int, int]]:
     """When a patrolling robot visits each point of its sequence, in order.
 
-    The simulator's rule (``commsnav.core.sim.task``): the robot heads for the next point of
+    The simulator's rule (``commsnav.core.mission.task``): the robot heads for the next point of
     the sequence, which counts as visited at the first sample within its tolerance; then the
     one after it, cyclically.
 

@@ -4,18 +4,18 @@ import tomllib
 
 from helpers import ROOT
 
-ROOTS = {"cli": "commsnav.cli", "core": "commsnav.core", "drivers": "commsnav.drivers"}
-
 
 def test_every_package_folder_is_listed():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     listed = set(config["packages"])
     found = set()
-    for folder, name in ROOTS.items():
+    for name, folder in config["package-dir"].items():
+        assert name == f"commsnav.{folder}", name
         for init in (ROOT / folder).rglob("__init__.py"):
             rel = init.parent.relative_to(ROOT / folder)
             found.add(".".join([name, *rel.parts]) if rel.parts else name)
-        assert config["package-dir"][name] == folder
+    code_folders = {p.parent.name for p in ROOT.glob("*/__init__.py")}
+    assert code_folders <= set(config["package-dir"].values()), "a top-level package folder is not mapped"
     assert found <= listed, f"add to [tool.setuptools] packages: {sorted(found - listed)}"
 
 

@@ -1,7 +1,7 @@
 """The paper's claims (sections 3.2, 4 and 5), each checked by code against the runs.
 
 Every claim is a :class:`Claim`: what the paper says and shows, what we measured (numbers
-computed here from the run logs, through ``commsnav.cli.report_data``), the criterion used to
+computed here from the run logs, through ``commsnav.runlog.analysis``), the criterion used to
 call it, and whether it holds (None when the runs needed are missing).
 """
 
@@ -13,15 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from commsnav.cli.report_data import (
+from commsnav.core import metrics
+from commsnav.runlog.analysis import (
     RunSet,
     below_near,
     event_intervals,
     patrol_laps,
     rate_by_distance,
 )
-from commsnav.cli.runs_io import TrialLog
-from commsnav.core import metrics
+from commsnav.runlog.reader import TrialLog
 
 DIVERGE = 0.10  # mean |rate difference| that counts as two runs diverging
 MARGINAL = 0.15  # a mean rate within this of a_min is "marginally meeting the requirement"

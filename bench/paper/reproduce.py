@@ -35,7 +35,7 @@ sys.path.insert(0, str(HERE))
 from claims import all_claims, claims_markdown  # noqa: E402
 
 from commsnav.cli.commands_report import build_report  # noqa: E402
-from commsnav.cli.report_data import load_runs  # noqa: E402
+from commsnav.runlog.analysis import load_runs  # noqa: E402
 
 
 def simulate(args: list[str], log: list[str]) -> tuple[int, str, float]:

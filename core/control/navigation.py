@@ -75,27 +75,31 @@ class CommTerm:
 class NavParams:
     """Navigation-function tuning.
 
+    The first five come from the mission (``controller``, ``planner`` and the robot; built in
+    :func:`commsnav.core.control.configs.controller_configs`) and have no default here; the
+    others are internal shapes of the obstacle functions.
+
     Attributes:
         kappa: Exponent of eq. 8.
-        e: Tolerance of the communication obstacle (eq. 7).
-        comm_scale: Squashing scale of the communication obstacle (rate units).
+        tolerance_e: Tolerance e of the communication obstacle (eq. 7).
         clearance: Distance to physical obstacles that counts as contact [m].
-        obstacle_scale: Squashing scale of physical obstacles [m].
         separation: Safe robot-robot distance [m].
-        separation_scale: Squashing scale of robot-robot terms [m].
         v_max: Speed far from the goal [m/s].
+        comm_scale: Squashing scale of the communication obstacle (rate units).
+        obstacle_scale: Squashing scale of physical obstacles [m].
+        separation_scale: Squashing scale of robot-robot terms [m].
         slow_radius: Distance to the goal inside which the speed falls linearly [m].
         escape: Fraction of ``v_max`` used to get back into free space.
     """
 
-    kappa: float = 4.0
-    e: float = 0.05
+    kappa: float
+    tolerance_e: float
+    clearance: float
+    separation: float
+    v_max: float
     comm_scale: float = 0.1
-    clearance: float = 0.3
     obstacle_scale: float = 0.5
-    separation: float = 0.6
     separation_scale: float = 0.5
-    v_max: float = 0.5
     slow_radius: float = 0.5
     escape: float = 0.5
 
@@ -128,7 +132,7 @@ def _raw_terms(
     comm: CommTerm | None,
 ) -> tuple[tuple[float, FloatArray] | None, list[tuple[float, FloatArray, float]]]:
     """The communication term (eq. 7) and the physical terms ``(value, grad, scale)``."""
-    c = None if comm is None else communication_obstacle(x, others, comm, params.e)
+    c = None if comm is None else communication_obstacle(x, others, comm, params.tolerance_e)
     phys: list[tuple[float, FloatArray, float]] = []
     for obstacle in obstacles:
         d, g = obstacle(x)

@@ -55,7 +55,7 @@ def motion_fractions(a: FloatArray, b: FloatArray, resolution: float) -> FloatAr
 
 def routing_spec_of(mission: Mission) -> RoutingSpec:
     """The mission's routing spec (index-based flows)."""
-    from commsnav.core.team import routing_spec
+    from commsnav.core.mission.team import routing_spec
 
     return routing_spec(mission)
 

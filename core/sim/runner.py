@@ -19,12 +19,12 @@ import numpy as np
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
 from commsnav.core.mission import Mission
+from commsnav.core.mission.task import resolve_task, start_progress, update_progress
+from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.core.sim.events import EventState, resolve_events, update_events
 from commsnav.core.sim.fading import ShadowingField, true_success
 from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork, SlidingRate, slots_between
-from commsnav.core.sim.task import resolve_task, start_progress, update_progress
 from commsnav.core.sim.world import NO_CONTACT, World
-from commsnav.core.team import flow_labels, routing_spec
 
 
 @dataclass(frozen=True)

@@ -15,34 +15,22 @@ round with the link's true success probability.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.control import centralized as central
+from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
-from commsnav.core.control.dual_routing import DualParams, local_flows, network_margins
+from commsnav.core.control.dual_routing import network_margins
 from commsnav.core.control.messages import NeighbourMessage
-from commsnav.core.control.navigation import NavParams
-from commsnav.core.control.rates import LinkRates
-from commsnav.core.maps import nearest_wall
 from commsnav.core.mission import Mission
-from commsnav.core.sim.runner import TeamOutput
-from commsnav.core.team import routing_spec
+from commsnav.core.mission.team import routing_spec
+from commsnav.core.sim.runner import Team, TeamOutput
 
 SystemName = Literal["hybrid", "centralized", "distributed"]
 SYSTEMS: tuple[SystemName, ...] = ("hybrid", "centralized", "distributed")
-
-
-@dataclass(frozen=True)
-class Waypoints:
-    """A plan as the systems use it: times, formations and routing per waypoint."""
-
-    times: FloatArray  # (W,)
-    formations: FloatArray  # (W, N, 2)
-    alphas: FloatArray  # (W, N, N, K)
 
 
 def deliver(
@@ -59,45 +47,6 @@ def deliver(
             if j != i:
                 inboxes[j].append(msg)
     return inboxes
-
-
-def controller_configs(mission: Mission, waypoints: Waypoints) -> list[ControllerConfig]:
-    """Every robot's controller configuration from the mission and its waypoints."""
-    spec = routing_spec(mission)
-    ctl = mission.spec.controller
-    planner = mission.spec.planner
-    channel = mission.channel()
-    rates = LinkRates(channel.links)
-    walls = mission.map.walls
-
-    def wall_fn(x: FloatArray) -> tuple[float, FloatArray]:
-        return nearest_wall(walls, x)
-
-    configs = []
-    for i, robot in enumerate(mission.spec.robots):
-        nav = NavParams(
-            kappa=ctl.kappa,
-            e=ctl.tolerance_e,
-            clearance=robot.radius + planner.clearance,
-            separation=planner.safe_distance,
-            v_max=robot.max_speed,
-        )
-        configs.append(
-            ControllerConfig(
-                index=i,
-                n=spec.n,
-                flows=local_flows(spec.flows, i),
-                waypoints=waypoints.formations[:, i, :],
-                times=waypoints.times,
-                delta=ctl.delta,
-                static=robot.is_static,
-                nav=nav,
-                dual=DualParams(),
-                rates=rates,
-                walls=wall_fn,
-            )
-        )
-    return configs
 
 
 class LocalTeam:
@@ -141,7 +90,7 @@ class LocalTeam:
 class CentralizedTeam:
     """Synchronised waypoints from a coordinator, routing from the planner."""
 
-    def __init__(self, mission: Mission, waypoints: Waypoints) -> None:
+    def __init__(self, mission: Mission, waypoints: WaypointSchedule) -> None:
         self.plan = central.CentralPlan(waypoints.formations, waypoints.alphas)
         self.delta = mission.spec.controller.delta
         self.max_speed = [r.max_speed for r in mission.spec.robots]
@@ -184,13 +133,12 @@ class CentralizedTeam:
         return TeamOutput(velocity, alpha, margins, waypoint)
 
 
-def make_team(system: SystemName, mission: Mission, waypoints: Waypoints) -> LocalTeam | CentralizedTeam:
+def make_team(system: SystemName, mission: Mission, waypoints: WaypointSchedule) -> Team:
     """Build the team of a system from the mission and the plan's waypoints."""
     if system == "hybrid":
         return LocalTeam(controller_configs(mission, waypoints))
     if system == "distributed":
-        final = Waypoints(waypoints.times[-1:] * 0.0, waypoints.formations[-1:], waypoints.alphas[-1:])
-        return LocalTeam(controller_configs(mission, final))
+        return LocalTeam(controller_configs(mission, waypoints.final()))
     if system == "centralized":
         return CentralizedTeam(mission, waypoints)
     raise ValueError(f"unknown system {system!r}")

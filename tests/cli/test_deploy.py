@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.drivers.testbed.xbee import Air, EmulatedXBee
 from helpers import ROOT

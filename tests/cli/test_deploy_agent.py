@@ -9,10 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from commsnav.cli.agent import Agent
-from commsnav.cli.agent_setup import EmulatedTeam, open_hardware
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
+from commsnav.deploy.agent import Agent
+from commsnav.deploy.hardware import EmulatedTeam, open_hardware
 from commsnav.drivers.base import Geometry
 from commsnav.drivers.clock import MonotonicClock
 from commsnav.drivers.localisation import send_pose

@@ -15,13 +15,13 @@ import time
 import numpy as np
 import pytest
 
-from commsnav.cli.agent_setup import EmulatedTeam, TeamRun
-from commsnav.cli.runlog import columns
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner import plan_mission
-from commsnav.core.team import flow_labels
+from commsnav.deploy.hardware import EmulatedTeam, TeamRun
 from commsnav.drivers.base import Geometry
 from commsnav.drivers.clock import ScaledClock
+from commsnav.runlog.writer import columns
 
 SECONDS = 12.0
 SCALE = 2.0

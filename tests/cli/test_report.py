@@ -144,7 +144,7 @@ def test_statistics_equal_an_independent_reading_of_the_csv(run_cli, runs, tmp_p
 
 
 def test_a_single_trial_directory_and_the_event_pairing(runs, tmp_path):
-    from commsnav.cli.report_data import event_intervals, event_pairs, load_runs
+    from commsnav.runlog.analysis import event_intervals, event_pairs, load_runs
 
     sets = load_runs([runs["stall"], runs["corner"] / "hybrid" / "trial-00"])
     assert [len(s.trials) for s in sets] == [4, 1]

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 
 DT = 0.1
 SPEED = 0.5
@@ -128,7 +128,7 @@ def test_patrol_figures_from_a_synthetic_run(run_cli, tmp_path):
 
 
 def test_patrol_laps_find_the_drop_after_a(tmp_path):
-    from commsnav.cli.report_data import load_runs, patrol_laps
+    from commsnav.runlog.analysis import load_runs, patrol_laps
 
     run = load_runs([write_patrol_run(tmp_path / "patrol", trials=1)])[0]
     assert run.mission is not None

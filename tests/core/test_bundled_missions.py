@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from commsnav.core.loader import bundled_missions, load_mission
+from commsnav.core.mission.loader import bundled_missions, load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner import plan_mission
 from commsnav.core.routing.oracle import solve_cvxpy
-from commsnav.core.team import routing_spec
 
 
 @pytest.mark.parametrize("name", bundled_missions())

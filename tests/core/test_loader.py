@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from commsnav.core.errors import MissionError
-from commsnav.core.loader import bundled_missions, load_map, load_mission
+from commsnav.core.mission.loader import bundled_missions, load_map, load_mission
 from helpers import DATA, ROOT
 
 BAD = DATA / "bad"

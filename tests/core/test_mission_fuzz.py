@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from commsnav.core.errors import MissionError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from helpers import DATA, ROOT
 
 BASE = yaml.safe_load((DATA / "good-small.yaml").read_text())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -38,7 +39,7 @@ def fink_slope(d: np.ndarray) -> np.ndarray:
 
 
 FINK = DistanceRates(fink_rate, fink_slope)
-P = NavParams()
+P = NavParams(kappa=4.0, tolerance_e=0.05, clearance=0.3, separation=0.6, v_max=0.5)
 
 
 def source_term(alpha_out: np.ndarray, alpha_in: np.ndarray, a_min: float = 0.5) -> CommTerm:
@@ -84,9 +85,9 @@ def test_analytic_gradient_matches_central_differences(
     obstacles = [circle_obstacle(np.array([2.0, 3.0]), 0.8),
                  segment_obstacle(np.array([-5.0, 5.0]), np.array([1.0, 6.5]))]
     comm = source_term(np.array([a_out, 0.0]), np.array([0.0, a_in]), a_min=0.1)
-    p = NavParams(kappa=kappa)
+    p = dataclasses.replace(P, kappa=kappa)
     # stay where every obstacle function is positive (phi is smooth there)
-    c = communication_obstacle(xv, others, comm, p.e)
+    c = communication_obstacle(xv, others, comm, p.tolerance_e)
     assert c is not None
     assume(c[0] > 0.02)
     assume(all(o(xv)[0] - p.clearance > 0.02 for o in obstacles))
@@ -148,9 +149,9 @@ def test_communication_obstacle_stops_the_robot_before_losing_the_link() -> None
     comm = source_term(np.array([1.0]), np.array([0.0]))  # all airtime to the relay
     xs = simulate(np.array([3.0, 0.0]), np.array([20.0, 0.0]), 600, others=relay, comm=comm)
     margins = fink_rate(np.linalg.norm(xs - relay, axis=1)) - 0.5
-    assert margins.min() > -P.e  # never leaves the region where eq. 7 is non-negative
+    assert margins.min() > -P.tolerance_e  # never leaves the region where eq. 7 is non-negative
     assert xs[-1, 0] > 6.0  # but it did use the room it had (R(8 m) ~ 0.53)
-    c = communication_obstacle(xs[-1], relay, comm, P.e)
+    c = communication_obstacle(xs[-1], relay, comm, P.tolerance_e)
     assert c is not None and 0 < c[0] < 0.15  # stopped with a margin of ~0.06 to spare
 
 
@@ -160,7 +161,7 @@ def test_violated_margin_heads_back_towards_the_relay() -> None:
     xs = simulate(np.array([10.0, 0.0]), np.array([20.0, 5.0]), 300, others=relay, comm=comm)
     v0 = velocity(xs[0], np.array([20.0, 5.0]), relay, P, comm=comm)
     np.testing.assert_allclose(v0, [-P.escape * P.v_max, 0.0], atol=1e-9)
-    c = communication_obstacle(xs[-1], relay, comm, P.e)
+    c = communication_obstacle(xs[-1], relay, comm, P.tolerance_e)
     assert c is not None and c[0] > 0  # back in free space, and it stays there
     assert np.linalg.norm(xs[-1]) < 8.0
 
@@ -182,7 +183,7 @@ def test_leaves_a_breached_clearance() -> None:
 def test_destination_has_no_communication_obstacle() -> None:
     flows = LocalFlows(np.array([0.0]), np.array([3]))
     comm = CommTerm(np.zeros((1, 1)), np.ones((1, 1)), flows, 3, FINK)
-    assert communication_obstacle(np.zeros(2), np.array([[30.0, 0.0]]), comm, P.e) is None
+    assert communication_obstacle(np.zeros(2), np.array([[30.0, 0.0]]), comm, P.tolerance_e) is None
 
 
 def test_comm_term_from_state_reads_recent_neighbours() -> None:

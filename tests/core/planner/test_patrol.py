@@ -15,10 +15,10 @@ import yaml
 from shapely.geometry import LineString, Point
 
 from commsnav.core.errors import InfeasibleError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner import Plan, plan_mission
 from commsnav.core.routing.oracle import DppRoutingSolver
-from commsnav.core.team import routing_spec
 
 TOL = 1e-6
 ORACLE_STEP = 0.1  # m between independently checked points along the patrol route

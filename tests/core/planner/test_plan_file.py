@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from commsnav.core.errors import DataError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission, plan_schema
 from helpers import ROOT
 

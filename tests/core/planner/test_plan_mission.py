@@ -17,10 +17,10 @@ import yaml
 from shapely.geometry import LineString, Point
 
 from commsnav.core.errors import InfeasibleError, PlanningError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner import Plan, plan_mission
 from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
-from commsnav.core.team import routing_spec
 
 TOL = 1e-6
 
@@ -215,7 +215,7 @@ def test_simplify_time_never_lengthens_the_path(corner):
 
 
 def test_planning_prints_nothing_and_leaks_nothing(tmp_path):
-    code = ("from commsnav.core.loader import load_mission\n"
+    code = ("from commsnav.core.mission.loader import load_mission\n"
             "from commsnav.core.planner import plan_mission\n"
             "plan_mission(load_mission('levine-corner'), seed=0)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from commsnav.core.loader import load_mission
 from commsnav.core.maps import map_from_grid, map_from_polygons
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner.chart import (
     CHART_TOL,
     BoxChart,

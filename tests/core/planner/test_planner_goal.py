@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner import _roots
 from commsnav.core.planner.goal import find_goal_formations, shortest_path
 from commsnav.core.planner.rrt import team_chart
 from commsnav.core.planner.validity import Validity
 from commsnav.core.routing.oracle import solve_cvxpy
-from commsnav.core.team import routing_spec
 
 
 @pytest.fixture(scope="module")

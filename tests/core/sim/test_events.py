@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.sim.events import EventState, ResolvedEvent, resolve_events, update_events
 
 DT = 0.05

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import yaml
 
-from commsnav.core.loader import load_mission
+from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.metrics import flow_statistics
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import simulate
-from commsnav.core.sim.systems import Waypoints, make_team
-from commsnav.core.sim.task import resolve_task, start_progress, update_progress
+from commsnav.core.sim.systems import make_team
 from helpers import ROOT
 
 
@@ -26,7 +27,7 @@ def two_laps(tmp_path_factory):
     path.write_text(yaml.safe_dump(data))
     mission = load_mission(path)
     plan = plan_mission(mission, seed=0)
-    return mission, Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    return mission, WaypointSchedule.from_plan(plan)
 
 
 def test_hybrid_completes_a_two_lap_patrol(two_laps):

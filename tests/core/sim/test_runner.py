@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import yaml
 
-from commsnav.core.loader import load_mission
+from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.metrics import flow_statistics
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import simulate
-from commsnav.core.sim.systems import Waypoints, make_team
+from commsnav.core.sim.systems import make_team
 from helpers import ROOT
 
 
@@ -18,7 +19,7 @@ from helpers import ROOT
 def corner():
     mission = load_mission("levine-corner")
     plan = plan_mission(mission, seed=0)
-    return mission, Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    return mission, WaypointSchedule.from_plan(plan)
 
 
 def run(mission, waypoints, system, seed=0, duration=None, linger=0.0):
@@ -82,7 +83,7 @@ def test_centralized_executes_the_plan(corner):
 def test_stall_freezes_exactly_that_robot_for_its_duration():
     mission = load_mission("levine-stall")
     plan = plan_mission(mission, seed=0)
-    wp = Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    wp = WaypointSchedule.from_plan(plan)
     ticks, out = run(mission, wp, "hybrid", seed=0, linger=400.0)
     stalled = np.array([tk.stalled for tk in ticks])
     t = np.array([tk.t for tk in ticks])
@@ -110,7 +111,7 @@ def test_robot_failure_is_survived_or_reported(tmp_path):
     path.write_text(yaml.safe_dump(data))
     mission = load_mission(path)
     plan = plan_mission(mission, seed=0)
-    wp = Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    wp = WaypointSchedule.from_plan(plan)
     ticks, out = run(mission, wp, "hybrid", seed=0)
     after = [tk for tk in ticks if tk.t >= 20.0]
     assert all(tk.failed[3] for tk in after)

@@ -17,7 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
-from commsnav.cli.common import to_jsonable
+from commsnav.runlog.files import to_jsonable
 
 BASE_COLUMNS = ("t", "robot", "role", "x", "y", "waypoint", "speed", "stalled", "failed")
 ROUTE_COLUMNS = ("t", "flow", "source", "target", "alpha")

@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from commsnav.cli.runs_io import TrialLog, read_run
 from commsnav.core import metrics
 from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import CommsnavError
-from commsnav.core.loader import load_mission
 from commsnav.core.mission import Mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.runlog.reader import TrialLog, read_run
 
 DISTANCE_BIN = 0.5  # m, bins of distance travelled for rate-vs-distance profiles
 RATE_TOL = 1e-3  # recomputed and stored rate statistics may differ by the CSV's rounding

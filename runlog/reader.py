@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from commsnav.cli.files import read_json
-from commsnav.cli.runlog import BASE_COLUMNS, ROUTE_COLUMNS
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.errors import DataError
+from commsnav.runlog.files import read_json
+from commsnav.runlog.writer import BASE_COLUMNS, ROUTE_COLUMNS
 
 TRIAL_DIR = re.compile(r"trial-\d+$")
 NUMERIC = ("t", "x", "y", "waypoint", "speed", "stalled", "failed")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from commsnav.core.metrics import flow_label
-from commsnav.core.mission import Mission
+from commsnav.core.mission.model import Mission
 from commsnav.core.routing import Flow, RoutingSpec
 
 

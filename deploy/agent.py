@@ -2,7 +2,7 @@
 
 Every ``1 / controller.rate_hz`` seconds of a monotonic clock: read the pose -> drain the
 radio inbox -> :func:`commsnav.core.control.controller.step` (built by
-:func:`commsnav.core.sim.systems.controller_configs`, the simulator's own configuration) ->
+:func:`commsnav.core.control.configs.controller_configs`, the simulator's own configuration) ->
 broadcast the outbox -> command the base. Each round is appended (and flushed) to the run
 log in the simulator's format (docs/run-format.md) with this robot's rows only, plus
 ``radio.csv`` (docs/deploy.md). A round that overruns its period is not repeated: the loop
@@ -29,19 +29,18 @@ from typing import Any, Protocol, TextIO
 
 import numpy as np
 
-from commsnav.cli.runlog import ROUTE_THRESHOLD, RunLog
-from commsnav.cli.trials import waypoints_of
 from commsnav.core.arrays import FloatArray
+from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.mission import Mission
+from commsnav.core.mission.task import resolve_task
+from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.core.planner.plan import Plan
-from commsnav.core.sim.systems import controller_configs
-from commsnav.core.sim.task import resolve_task
-from commsnav.core.team import flow_labels, routing_spec
 from commsnav.drivers.base import centre_pose, point_of
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
 from commsnav.drivers.radio import RadioLink
+from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
 
 RADIO_COLUMNS = ("t", "robot", "heard", "rssi_dbm", "chunks", "late")
 
@@ -113,7 +112,8 @@ class Agent:
         self.index = mission.index(robot)
         self.ids = mission.ids
         self.role = mission.spec.robots[self.index].role
-        self.config: ControllerConfig = controller_configs(mission, waypoints_of(plan))[self.index]
+        schedule = WaypointSchedule.from_plan(plan)
+        self.config: ControllerConfig = controller_configs(mission, schedule)[self.index]
         self.state: ControllerState = start_state(self.config)
         self.period = 1.0 / mission.spec.controller.rate_hz
         self.labels = flow_labels(mission)

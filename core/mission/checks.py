@@ -8,8 +8,8 @@ import numpy as np
 
 from commsnav.core.errors import MissionError
 from commsnav.core.maps import Map
-from commsnav.core.mission import MissionSpec, Point
-from commsnav.core.schema_errors import suggest
+from commsnav.core.mission.schema_errors import suggest
+from commsnav.core.mission.spec import MissionSpec, Point
 
 
 def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:

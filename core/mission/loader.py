@@ -24,9 +24,10 @@ from pydantic import BaseModel, ValidationError
 
 from commsnav.core.errors import MissionError
 from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
-from commsnav.core.mission import Mission, MissionSpec
-from commsnav.core.mission_checks import check_mission
-from commsnav.core.schema_errors import describe_validation_error, suggest
+from commsnav.core.mission.checks import check_mission
+from commsnav.core.mission.model import Mission
+from commsnav.core.mission.schema_errors import describe_validation_error, suggest
+from commsnav.core.mission.spec import MissionSpec
 
 BUNDLED_MISSIONS = "commsnav.missions"
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
-from commsnav.core.mission import Mission
+from commsnav.core.mission.model import Mission
 
 
 @dataclass(frozen=True)

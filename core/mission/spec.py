@@ -1,22 +1,16 @@
-"""Mission models: what a mission file says, validated and frozen.
+"""The mission file's schema: what a mission says, validated and frozen.
 
 The schema (pydantic v2, unknown keys rejected) is the single source of truth for the file
 format; ``commsnav schema`` prints it as JSON Schema and ``docs/missions.md`` explains it.
 Semantic checks that need the map (starts in free space, goals reachable ...) live in
-:mod:`commsnav.core.loader`, which builds the final :class:`Mission`.
+:mod:`.checks`; :mod:`.loader` builds the final :class:`~.model.Mission`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Annotated, Literal
 
-import numpy as np
-import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-
-from commsnav.core.channel import ChannelModel, FinkChannel, PolynomialChannel
-from commsnav.core.maps import Map
 
 Point = tuple[float, float]
 Probability = Annotated[float, Field(gt=0.0, le=1.0)]
@@ -205,78 +199,3 @@ class MissionSpec(_Strict):
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
-
-
-@dataclass(frozen=True, eq=False)
-class Mission:
-    """A loaded, checked mission: the spec, its map and the id <-> index mapping.
-
-    Attributes:
-        spec: the validated file content.
-        map: the environment.
-        source: the mission file.
-        digest: SHA-256 of the mission file and map file contents.
-    """
-
-    spec: MissionSpec
-    map: Map
-    source: str
-    digest: str
-
-    @property
-    def name(self) -> str:
-        """The mission's name."""
-        return self.spec.name
-
-    @property
-    def ids(self) -> tuple[str, ...]:
-        """Robot ids in index order."""
-        return tuple(r.id for r in self.spec.robots)
-
-    def index(self, robot_id: str) -> int:
-        """Index of a robot id."""
-        return self.ids.index(robot_id)
-
-    @property
-    def starts(self) -> npt.NDArray[np.float64]:
-        """Start formation (N, 2)."""
-        return np.array([r.start for r in self.spec.robots], dtype=np.float64)
-
-    @property
-    def mobile(self) -> tuple[int, ...]:
-        """Indices of the robots that move."""
-        return tuple(i for i, r in enumerate(self.spec.robots) if not r.is_static)
-
-    def point(self, where: Point | str) -> tuple[float, float]:
-        """A point given as coordinates or a named location (already checked to exist)."""
-        if isinstance(where, str):
-            x, y = self.map.locations[where]
-            return (float(x), float(y))
-        return (float(where[0]), float(where[1]))
-
-    def channel(self) -> ChannelModel:
-        """The mission's channel model, with the map's walls for the multi-wall loss."""
-        c = self.spec.channel
-        walls, weights = self.map.walls, self.map.wall_weights
-        if c.model == "polynomial":
-            return PolynomialChannel(
-                l=c.l,
-                u=c.u,
-                var_max=c.var_max,
-                path_loss_exponent=c.path_loss_exponent,
-                wall_loss_db=c.wall_loss_db,
-                walls=walls,
-                wall_weights=weights,
-            )
-        return FinkChannel(
-            l0_dbm=c.l0_dbm,
-            path_loss_exponent=c.path_loss_exponent,
-            noise_dbm=c.noise_dbm,
-            sigma_f2=c.sigma_f2,
-            variance=c.variance,
-            var_a=c.var_a,
-            var_b=c.var_b,
-            wall_loss_db=c.wall_loss_db,
-            walls=walls,
-            wall_weights=weights,
-        )

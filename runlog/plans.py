@@ -6,10 +6,10 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from commsnav.cli.files import read_json
 from commsnav.core.errors import DataError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
+from commsnav.runlog.files import read_json
 
 
 def read_plan(path: Path, mission: Mission) -> Plan:

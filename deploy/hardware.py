@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from commsnav.cli.agent import Agent, StaticBase
 from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
+from commsnav.deploy.agent import Agent, StaticBase
 from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, centre_pose
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError

@@ -9,14 +9,15 @@ from typing import Any
 
 import numpy as np
 
-from commsnav.cli.runlog import ROUTE_THRESHOLD, RunLog
-from commsnav.core.loader import load_mission
+from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.task import TaskSpecResolved, resolve_task
+from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.runner import Tick, simulate
-from commsnav.core.sim.systems import SystemName, Waypoints, make_team
-from commsnav.core.sim.task import TaskSpecResolved, resolve_task
-from commsnav.core.team import flow_labels
+from commsnav.core.sim.systems import SystemName, make_team
+from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
 
 ROWS_PER_WRITE = 10  # ticks buffered between appends (1 s of simulated time at 10 Hz)
 
@@ -39,13 +40,8 @@ def trial_seed(seed: int, trial: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, trial]))
 
 
-def waypoints_of(plan: Plan) -> Waypoints:
-    """The arrays the systems use from a plan."""
-    return Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
-
-
 def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[list[Any]]:
-    """One CSV row per robot for a tick (columns of :func:`commsnav.cli.runlog.columns`)."""
+    """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`)."""
     rows = []
     for i, rid in enumerate(ids):
         row: list[Any] = [
@@ -93,7 +89,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "window": mission.spec.simulation.window,
     }
     log = RunLog(Path(job.directory), labels, meta)
-    team = make_team(job.system, mission, waypoints_of(plan))
+    team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
     gen = simulate(mission, team, trial_seed(job.seed, job.trial), job.duration)
     buffer: list[list[Any]] = []
     routes: list[list[Any]] = []

@@ -1,0 +1,99 @@
+"""Every robot's controller configuration, from the mission and the plan's waypoints.
+
+The simulator (``core/sim``) and the onboard agent (``commsnav.deploy``) both build their
+robots' :class:`~.controller.ControllerConfig` here, so a robot runs with the same settings in
+both; the mission is the one place its defaults come from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from commsnav.core.arrays import FloatArray
+from commsnav.core.control.controller import ControllerConfig
+from commsnav.core.control.dual_routing import DualParams, local_flows
+from commsnav.core.control.navigation import NavParams
+from commsnav.core.control.rates import LinkRates
+from commsnav.core.maps import nearest_wall
+from commsnav.core.mission import Mission
+from commsnav.core.mission.team import routing_spec
+
+
+class PlanArrays(Protocol):
+    """What a schedule is read from (a :class:`~commsnav.core.planner.plan.Plan`)."""
+
+    def times_array(self) -> FloatArray:
+        """(W,) waypoint times."""
+        ...
+
+    def formations_array(self) -> FloatArray:
+        """(W, N, 2) waypoint formations."""
+        ...
+
+    def alpha_array(self) -> FloatArray:
+        """(W, N, N, K) routing at each waypoint."""
+        ...
+
+
+@dataclass(frozen=True)
+class WaypointSchedule:
+    """A plan as the systems use it: times, formations and routing per waypoint.
+
+    Attributes:
+        times: (W,) waypoint times tau_w.
+        formations: (W, N, 2) formations x(tau_w).
+        alphas: (W, N, N, K) the planner's routing at each waypoint.
+    """
+
+    times: FloatArray
+    formations: FloatArray
+    alphas: FloatArray
+
+    @classmethod
+    def from_plan(cls, plan: PlanArrays) -> WaypointSchedule:
+        """The arrays of a plan."""
+        return cls(plan.times_array(), plan.formations_array(), plan.alpha_array())
+
+    def final(self) -> WaypointSchedule:
+        """Only the last formation, at time 0 (the distributed baseline's goal)."""
+        return WaypointSchedule(self.times[-1:] * 0.0, self.formations[-1:], self.alphas[-1:])
+
+
+def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[ControllerConfig]:
+    """Every robot's controller configuration from the mission and its waypoints."""
+    spec = routing_spec(mission)
+    ctl = mission.spec.controller
+    planner = mission.spec.planner
+    channel = mission.channel()
+    rates = LinkRates(channel.links)
+    walls = mission.map.walls
+
+    def wall_fn(x: FloatArray) -> tuple[float, FloatArray]:
+        return nearest_wall(walls, x)
+
+    configs = []
+    for i, robot in enumerate(mission.spec.robots):
+        nav = NavParams(
+            kappa=ctl.kappa,
+            tolerance_e=ctl.tolerance_e,
+            clearance=robot.radius + planner.clearance,
+            separation=planner.safe_distance,
+            v_max=robot.max_speed,
+        )
+        configs.append(
+            ControllerConfig(
+                index=i,
+                n=spec.n,
+                flows=local_flows(spec.flows, i),
+                waypoints=waypoints.formations[:, i, :],
+                times=waypoints.times,
+                delta=ctl.delta,
+                static=robot.is_static,
+                nav=nav,
+                dual=DualParams(),
+                rates=rates,
+                walls=wall_fn,
+            )
+        )
+    return configs
