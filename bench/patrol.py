@@ -23,7 +23,7 @@ from commsnav.core.mission.loader import load_mission, resolve_mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import simulate
+from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
 
 
@@ -72,19 +72,18 @@ def main() -> None:
         team = make_team("hybrid", mission, wp)
         task = resolve_task(mission)
         progress = start_progress(task)
-        gen = simulate(mission, team, np.random.default_rng(0))
         t, rate, xy = [], [], []
-        start = time.perf_counter()
-        while True:
-            try:
-                tick = next(gen)
-            except StopIteration as stop:
-                outcome = stop.value
-                break
-            progress = update_progress(task, progress, tick.t, tick.positions)
+        laps = [progress]
+
+        def record(tick) -> None:  # noqa: ANN001
+            laps[0] = update_progress(task, laps[0], tick.t, tick.positions)
             t.append(tick.t)
             rate.append(tick.rates[0])
             xy.append(tick.positions[task.robots[0]])
+
+        start = time.perf_counter()
+        outcome = run_to_end(simulate(mission, team, np.random.default_rng(0)), record)
+        progress = laps[0]
         wall = time.perf_counter() - start
         (flow,) = outcome.flows[:1]
         print(f"hybrid: {outcome.duration:.0f} simulated s in {wall:.1f} s wall = "

@@ -26,7 +26,7 @@ from plan import open_mission  # noqa: E402
 from commsnav.core.control.configs import WaypointSchedule  # noqa: E402
 from commsnav.core.mission.loader import load_mission  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
-from commsnav.core.sim.runner import simulate  # noqa: E402
+from commsnav.core.sim.runner import run_to_end, simulate  # noqa: E402
 from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
 
 
@@ -40,12 +40,7 @@ def speed(
     team = make_team(system, mission, wp)  # type: ignore[arg-type]
     gen = simulate(mission, team, np.random.default_rng(0), duration)
     t0 = time.perf_counter()
-    while True:
-        try:
-            next(gen)
-        except StopIteration as stop:
-            simulated = stop.value.duration
-            break
+    simulated = run_to_end(gen).duration
     wall = time.perf_counter() - t0
     return simulated, wall, simulated / wall
 

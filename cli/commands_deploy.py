@@ -204,10 +204,10 @@ def _summary(agent: Agent, status: str, out: Path) -> None:
 
 
 def _plan(loaded: Mission) -> Plan:
-    from commsnav.cli.commands_plan import _plan_with_progress
+    from commsnav.cli.commands_plan import plan_with_progress
 
     err_console.print("no --plan: planning now (a real deploy must share one plan.json)")
-    return _plan_with_progress(loaded, 0, None, None)
+    return plan_with_progress(loaded, 0, None, None)
 
 
 def _bad(text: str) -> NoReturn:

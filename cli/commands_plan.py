@@ -69,7 +69,7 @@ def plan(
     if as_json:
         result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm)
     else:
-        result = _plan_with_progress(loaded, seed, time_limit, algorithm)
+        result = plan_with_progress(loaded, seed, time_limit, algorithm)
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
     if plot is not None:
@@ -83,8 +83,9 @@ def plan(
         _print_summary(info)
 
 
-def _plan_with_progress(loaded: Any, seed: int, time_limit: float | None,
-                        algorithm: str | None) -> Plan:
+def plan_with_progress(loaded: Any, seed: int, time_limit: float | None,
+                       algorithm: str | None) -> Plan:
+    """Plan a mission with a transient progress bar on stderr (used by plan, simulate, deploy)."""
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
                TextColumn("{task.fields[info]}"))
     with Progress(*columns, console=err_console, transient=True) as bar:

@@ -86,11 +86,11 @@ def simulate(
 
 
 def _plan(loaded: Any, seed: int, show: bool) -> Plan:
-    from commsnav.cli.commands_plan import _plan_with_progress
+    from commsnav.cli.commands_plan import plan_with_progress
     from commsnav.core.planner import plan_mission
 
     if show:
-        return _plan_with_progress(loaded, seed, None, None)
+        return plan_with_progress(loaded, seed, None, None)
     return plan_mission(loaded, seed=seed)
 
 

@@ -75,10 +75,10 @@ def flow_statistics(
 
 
 def path_length(xy: FloatArray) -> float:
-    """Distance travelled along a sampled trajectory (M, 2)."""
+    """Distance travelled along a sampled trajectory (M, 2), or by a team along (M, N, 2)."""
     if len(xy) < 2:
         return 0.0
-    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=-1).sum())
 
 
 def cumulative_distance(xy: FloatArray) -> FloatArray:

@@ -15,7 +15,7 @@ from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
-from commsnav.core.sim.runner import Tick, simulate
+from commsnav.core.sim.runner import Tick, run_to_end, simulate
 from commsnav.core.sim.systems import SystemName, make_team
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
 
@@ -90,41 +90,54 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     }
     log = RunLog(Path(job.directory), labels, meta)
     team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
-    gen = simulate(mission, team, trial_seed(job.seed, job.trial), job.duration)
-    buffer: list[list[Any]] = []
-    routes: list[list[Any]] = []
-    last: Tick | None = None
-    notices: list[dict[str, Any]] = []
+    recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
-    track: list[tuple[float, np.ndarray, np.ndarray]] = []  # t, task robot, rates
-    task_robot = task.robots[0]
     try:
-        while True:
-            tick = next(gen)
-            last = tick
-            track.append((tick.t, tick.positions[task_robot], tick.rates))
-            buffer.extend(tick_rows(tick, ids, roles))
-            routes.extend(route_rows(tick, ids, labels))
-            notices.extend({"t": tick.t, "event": text} for text in tick.notices)
-            if len(buffer) >= ROWS_PER_WRITE * len(ids):
-                log.append(buffer, routes)
-                buffer, routes = [], []
-    except StopIteration as stop:
-        outcome = stop.value.to_dict()
+        result = run_to_end(simulate(mission, team, trial_seed(job.seed, job.trial), job.duration),
+                            recorder.on_tick)
+        outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
-            outcome["below_near"] = _below_near(mission, task, track)
+            outcome["below_near"] = _below_near(mission, task, recorder.track)
     except KeyboardInterrupt:
         status = "interrupted"
     finally:
-        log.append(buffer, routes)
+        recorder.flush()
         wall = time.perf_counter() - started
+        last = recorder.last
         final = {} if last is None else {
             "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
         }
-        log.finish(status, outcome, wall_time=wall, events=notices, **final)
+        log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final)
     return log.meta
+
+
+class _Recorder:
+    """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks."""
+
+    def __init__(self, log: RunLog, ids: tuple[str, ...], roles: tuple[str, ...],
+                 labels: tuple[str, ...], task_robot: int) -> None:
+        self.log, self.ids, self.roles, self.labels = log, ids, roles, labels
+        self.task_robot = task_robot
+        self.rows: list[list[Any]] = []
+        self.routes: list[list[Any]] = []
+        self.notices: list[dict[str, Any]] = []
+        self.track: list[tuple[float, np.ndarray, np.ndarray]] = []  # t, task robot, rates
+        self.last: Tick | None = None
+
+    def on_tick(self, tick: Tick) -> None:
+        self.last = tick
+        self.track.append((tick.t, tick.positions[self.task_robot], tick.rates))
+        self.rows.extend(tick_rows(tick, self.ids, self.roles))
+        self.routes.extend(route_rows(tick, self.ids, self.labels))
+        self.notices.extend({"t": tick.t, "event": text} for text in tick.notices)
+        if len(self.rows) >= ROWS_PER_WRITE * len(self.ids):
+            self.flush()
+
+    def flush(self) -> None:
+        self.log.append(self.rows, self.routes)
+        self.rows, self.routes = [], []
 
 
 def _below_near(mission: Any, task: TaskSpecResolved, track: list[tuple[float, np.ndarray, np.ndarray]]

@@ -5,12 +5,13 @@ drawn, and the packet network carries traffic for the slots of that step. Every
 ``1 / controller.rate_hz`` seconds the team (one of the three systems) runs one round: each
 robot's controller step, with messages carried over the same true channel. The loop is a
 generator of :class:`Tick` records, one per round, so the caller decides what to log; its
-return value is the run's :class:`~commsnav.core.metrics.RunOutcome`.
+return value is the run's :class:`~commsnav.core.metrics.RunOutcome`. :func:`run_to_end`
+drives it with a callback per tick.
 """
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -59,9 +60,24 @@ class Team(Protocol):
         ...
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Tick:
-    """One logged instant (every controller round)."""
+    """One logged instant: the world and the team at a controller round (N robots, K flows).
+
+    Attributes:
+        t: simulated time, s.
+        positions: (N, 2) true positions, m.
+        waypoint: (N,) index of each robot's current waypoint.
+        speed: (N,) commanded speed after the world's limits (0 while stalled or failed), m/s.
+        stalled: (N,) robots whose motors are stalled by an event.
+        failed: (N,) robots that failed for good (no motion, no radio).
+        rates: (K,) delivered rate at each flow's destination over the sliding window,
+            normalised like a_min.
+        margins: (N, K) the margin a_i^k each robot believes (eq. 1).
+        alpha: (N, N, K) routing shares the radios use until the next round.
+        notices: texts of the events that fired since the previous tick.
+        collisions: contacts counted so far in the run.
+    """
 
     t: float
     positions: FloatArray
@@ -69,11 +85,34 @@ class Tick:
     speed: FloatArray
     stalled: BoolArray
     failed: BoolArray
-    rates: FloatArray  # (K,) delivered rate at each flow's destination, sliding window
-    margins: FloatArray  # (N, K)
-    alpha: FloatArray  # (N, N, K) routing shares in use until the next round
+    rates: FloatArray
+    margins: FloatArray
+    alpha: FloatArray
     notices: tuple[str, ...]
     collisions: int
+
+
+Simulation = Generator[Tick, None, RunOutcome]
+
+
+def run_to_end(run: Simulation, on_tick: Callable[[Tick], None] | None = None) -> RunOutcome:
+    """Drive a simulation to its end, handing every tick to ``on_tick``.
+
+    Args:
+        run: the generator :func:`simulate` returns.
+        on_tick: called with each :class:`Tick` as it comes (logging, collecting).
+
+    Returns:
+        The run's outcome.
+    """
+    while True:
+        try:
+            tick = next(run)
+        except StopIteration as stop:
+            outcome: RunOutcome = stop.value
+            return outcome
+        if on_tick is not None:
+            on_tick(tick)
 
 
 def simulate(
@@ -82,7 +121,7 @@ def simulate(
     rng: np.random.Generator,
     duration: float | None = None,
     linger: float = 0.0,
-) -> Generator[Tick, None, RunOutcome]:
+) -> Simulation:
     """Run a mission with a team until the task is done (plus ``linger`` s) or time runs out.
 
     Args:
@@ -148,17 +187,17 @@ def simulate(
             rates.append(rate_now)
             task_track.append(x[task.robots[0]].copy())
             yield Tick(
-                t,
-                x.copy(),
-                out.waypoint,
-                speed,
-                stalled,
-                failed,
-                rate_now,
-                out.margins,
-                out.alpha,
-                tuple(notices),
-                collisions,
+                t=t,
+                positions=x.copy(),
+                waypoint=out.waypoint,
+                speed=speed,
+                stalled=stalled,
+                failed=failed,
+                rates=rate_now,
+                margins=out.margins,
+                alpha=out.alpha,
+                notices=tuple(notices),
+                collisions=collisions,
             )
             notices = []
         if step == steps or (progress.done and t >= progress.done_at + linger):

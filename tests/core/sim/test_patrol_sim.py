@@ -12,7 +12,7 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import simulate
+from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
 from helpers import ROOT
 
@@ -32,14 +32,9 @@ def two_laps(tmp_path_factory):
 
 def test_hybrid_completes_a_two_lap_patrol(two_laps):
     mission, wp = two_laps
-    gen = simulate(mission, make_team("hybrid", mission, wp), np.random.default_rng(0))
     ticks = []
-    while True:
-        try:
-            ticks.append(next(gen))
-        except StopIteration as stop:
-            out = stop.value
-            break
+    team = make_team("hybrid", mission, wp)
+    out = run_to_end(simulate(mission, team, np.random.default_rng(0)), ticks.append)
     task = resolve_task(mission)
     progress = start_progress(task)
     for tick in ticks:  # the task's own progress rule, replayed on the logged positions

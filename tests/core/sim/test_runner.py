@@ -10,7 +10,7 @@ from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.metrics import flow_statistics
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import simulate
+from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
 from helpers import ROOT
 
@@ -24,13 +24,10 @@ def corner():
 
 def run(mission, waypoints, system, seed=0, duration=None, linger=0.0):
     team = make_team(system, mission, waypoints)
-    gen = simulate(mission, team, np.random.default_rng(seed), duration, linger=linger)
     ticks = []
-    while True:
-        try:
-            ticks.append(next(gen))
-        except StopIteration as stop:
-            return ticks, stop.value
+    outcome = run_to_end(simulate(mission, team, np.random.default_rng(seed), duration, linger=linger),
+                         ticks.append)
+    return ticks, outcome
 
 
 def test_same_seed_same_run(corner):
