@@ -81,8 +81,8 @@ def test_every_mission_field_is_read_by_core():
     """A field that is validated and published in the schema but read by nothing is a lie."""
     models = [c for _, c in inspect.getmembers(mission_spec, inspect.isclass)
               if issubclass(c, BaseModel) and c.__module__ == mission_spec.__name__]
-    sources = [p.read_text(encoding="utf-8") for p in (ROOT / "core").rglob("*.py")
-               if p.name not in ("spec.py", "checks.py", "schema_errors.py")]
+    skip = {ROOT / "core" / "mission" / name for name in ("spec.py", "checks.py", "schema_errors.py")}
+    sources = [p.read_text(encoding="utf-8") for p in (ROOT / "core").rglob("*.py") if p not in skip]
     unread = []
     for model in models:
         for name in model.model_fields:
