@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from commsnav.core.arrays import FloatArray
+from commsnav.core.control.codec import team_tag
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
@@ -24,7 +25,6 @@ from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, centre_pose
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError
 from commsnav.drivers.localisation import OdometryPose, PoseSource, UdpPose
-from commsnav.drivers.messages_codec import team_tag
 from commsnav.drivers.radio import XBeeRadio
 
 if TYPE_CHECKING:  # the testbed is only imported for dry runs and tests

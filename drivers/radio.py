@@ -1,7 +1,7 @@
 """The radio link: XBee modules in API mode through digi-xbee, carrying NeighbourMessages.
 
 :class:`XBeeRadio` opens the XBee on a serial port, broadcasts each round's message (chunked
-by :mod:`commsnav.drivers.messages_codec`) and collects what it hears into an inbox that the
+by :mod:`commsnav.core.control.codec`) and collects what it hears into an inbox that the
 agent drains once per round, without blocking. Opening first *probes* the port with raw API
 frames (AT AP, HV, VR, answered within ``timeout``): digi-xbee's own ``open()`` falls back to
 the ``+++`` command mode when AP gets no answer and only fails after several seconds, and the
@@ -36,9 +36,7 @@ from digi.xbee.models.protocol import XBeeProtocol
 from digi.xbee.packets.aft import ApiFrameType
 from digi.xbee.packets.common import ATCommPacket, ATCommResponsePacket
 
-from commsnav.core.control.messages import NeighbourMessage
-from commsnav.drivers.errors import HardwareError
-from commsnav.drivers.messages_codec import (
+from commsnav.core.control.codec import (
     DEFAULT_MAX_PAYLOAD,
     CodecError,
     Reassembler,
@@ -46,6 +44,8 @@ from commsnav.drivers.messages_codec import (
     encode_chunks,
     seq_delta,
 )
+from commsnav.core.control.messages import NeighbourMessage
+from commsnav.drivers.errors import HardwareError
 
 DEFAULT_BAUD = 115200
 AT_RESPONSE = 0x88
@@ -183,7 +183,7 @@ class XBeeRadio:
         port: serial port of the XBee, e.g. ``/dev/xbee0``.
         index: this robot's index (the sender field of its messages).
         n: team size; k: number of flows (messages of another shape are dropped).
-        team: the mission's team tag (:func:`commsnav.drivers.messages_codec.team_tag`).
+        team: the mission's team tag (:func:`commsnav.core.control.codec.team_tag`).
         baud: serial baud rate (the XBee's BD setting).
         timeout: seconds to wait for each answer of the radio.
         max_payload: largest radio payload, bytes (lowered to the radio's NP if smaller).

@@ -5,8 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from commsnav.core.control.messages import NeighbourMessage
-from commsnav.drivers.messages_codec import (
+from commsnav.core.control.codec import (
     CHUNK_HEADER,
     CodecError,
     Reassembler,
@@ -18,6 +17,7 @@ from commsnav.drivers.messages_codec import (
     seq_delta,
     team_tag,
 )
+from commsnav.core.control.messages import NeighbourMessage
 
 F32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 
