@@ -32,6 +32,7 @@ from commsnav.core.arrays import FloatArray
 
 _LN10 = math.log(10.0)
 _MIN_DISTANCE = 0.05  # metres; closer pairs are treated as this far (log-distance is singular at 0)
+_HALF_RATE_SNR_DB = -6.430792869575641  # 10 log10(erfinv(0.5)^2): erf(sqrt(SNR)) = 0.5
 
 
 class ChannelModel(Protocol):
@@ -51,6 +52,35 @@ class ChannelModel(Protocol):
         self, formations: FloatArray, extra_loss_db: FloatArray | float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
         """Return (mean, var), each (B, N, N), for formations of shape (B, N, 2)."""
+        ...
+
+
+class LinkBudget(Protocol):
+    """What the simulated radio medium needs from a channel: its link budget in SNR terms.
+
+    Both models write their mean rate as a function of a link's signal-to-noise ratio, so
+    interference can enter as noise (the SINR rule of docs/channel.md):
+    ``rate_of(d, w, extra) == mean_at_sinr(10 ** (snr_db(d, w, extra) / 10))``.
+    """
+
+    walls: FloatArray
+    wall_weights: FloatArray
+    noise_dbm: float
+
+    def rate_of(
+        self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
+        """Mean rate and variance of links of the given lengths, wall counts and extra loss."""
+        ...
+
+    def snr_db(
+        self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
+    ) -> FloatArray:
+        """Signal-to-noise ratio of links, dB (received power minus ``noise_dbm``)."""
+        ...
+
+    def mean_at_sinr(self, sinr: FloatArray) -> FloatArray:
+        """Mean rate of a link whose signal-to-interference-and-noise ratio is ``sinr`` (linear)."""
         ...
 
 
@@ -97,23 +127,6 @@ def wall_crossings(formations: FloatArray, walls: FloatArray, weights: FloatArra
         return out
     iu, ju = _upper(n)
     counts = segment_crossings(formations[..., iu, :], formations[..., ju, :], walls, weights)
-    out[..., iu, ju] = counts
-    out[..., ju, iu] = counts
-    return out
-    iu, ju = np.triu_indices(n, k=1)
-    p = formations[..., iu, :][..., :, None, :]  # (..., P, 1, 2)
-    r = formations[..., ju, :][..., :, None, :] - p
-    q = walls[:, 0:2]
-    s = walls[:, 2:4] - q  # (W, 2)
-    qp = q - p  # (..., P, W, 2)
-    denom = r[..., 0] * s[:, 1] - r[..., 1] * s[:, 0]
-    t_num = qp[..., 0] * s[:, 1] - qp[..., 1] * s[:, 0]
-    u_num = qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = t_num / denom
-        u = u_num / denom
-    hit = (np.abs(denom) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
-    counts = hit.astype(np.float64) @ weights
     out[..., iu, ju] = counts
     out[..., ju, iu] = counts
     return out
@@ -208,6 +221,16 @@ class FinkChannel(_PairwiseChannel):
             dtype=np.float64,
         )
 
+    def snr_db(
+        self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
+    ) -> FloatArray:
+        """Signal-to-noise ratio P_R - N0 of links, dB."""
+        return np.asarray(self.received_dbm(distance, walls_crossed, extra_loss_db) - self.noise_dbm)
+
+    def mean_at_sinr(self, sinr: FloatArray) -> FloatArray:
+        """``erf(sqrt(SINR))``: the M1 rate with interference counted as noise (docs/channel.md)."""
+        return np.asarray(erf(np.sqrt(np.maximum(sinr, 0.0))), dtype=np.float64)
+
     def rate_of(
         self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
@@ -240,6 +263,12 @@ class PolynomialChannel(_PairwiseChannel):
     Walls shorten the reach: a loss of L dB acts as an effective distance
     ``d * 10^(L / (10 n))``, which is what it does in a log-distance model of exponent n.
 
+    The model has no power scale of its own; for the simulated medium's interference rule it
+    gets the log-distance budget of exponent n that puts its half-rate distance
+    ``d50 = (l + u) / 2`` at the M1 model's half-rate SNR (``erfinv(0.5)^2``, -6.43 dB), over a
+    nominal noise floor ``noise_dbm`` (the thesis' -70 dBm): ``SNR = SNR50 - 10 n log10(d_eff /
+    d50)``, so ``mean_at_sinr(SNR)`` is the polynomial rate itself.
+
     Attributes:
         l: distance below which the rate is 1, metres.
         u: distance beyond which the rate is 0, metres.
@@ -257,15 +286,38 @@ class PolynomialChannel(_PairwiseChannel):
     wall_loss_db: float = 0.0
     walls: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
     wall_weights: FloatArray = field(default_factory=lambda: np.zeros(0))
+    noise_dbm: float = -70.0
+
+    def _effective_distance(
+        self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float
+    ) -> FloatArray:
+        loss = self.wall_loss_db * walls_crossed + extra_loss_db
+        return np.asarray(distance * 10.0 ** (loss / (10.0 * self.path_loss_exponent)), dtype=np.float64)
+
+    def _mean_at(self, d_eff: FloatArray) -> FloatArray:
+        t = np.clip((d_eff - self.l) / (self.u - self.l), 0.0, 1.0)
+        return np.asarray(1.0 - 3.0 * t**2 + 2.0 * t**3, dtype=np.float64)
+
+    def snr_db(
+        self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
+    ) -> FloatArray:
+        """The nominal SNR of links (see the class docstring), dB."""
+        d_eff = np.maximum(self._effective_distance(distance, walls_crossed, extra_loss_db), _MIN_DISTANCE)
+        d50 = 0.5 * (self.l + self.u)
+        return np.asarray(_HALF_RATE_SNR_DB - 10.0 * self.path_loss_exponent * np.log10(d_eff / d50))
+
+    def mean_at_sinr(self, sinr: FloatArray) -> FloatArray:
+        """The polynomial rate at the effective distance whose nominal SNR is ``sinr`` (linear)."""
+        with np.errstate(divide="ignore"):
+            snr_db = 10.0 * np.log10(np.maximum(sinr, 0.0))
+        d50 = 0.5 * (self.l + self.u)
+        return self._mean_at(d50 * 10.0 ** ((_HALF_RATE_SNR_DB - snr_db) / (10.0 * self.path_loss_exponent)))
 
     def rate_of(
         self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
     ) -> tuple[FloatArray, FloatArray]:
         """Mean rate and variance of links of the given lengths, wall counts and extra loss."""
-        loss = self.wall_loss_db * walls_crossed + extra_loss_db
-        d_eff = distance * 10.0 ** (loss / (10.0 * self.path_loss_exponent))
-        t = np.clip((d_eff - self.l) / (self.u - self.l), 0.0, 1.0)
-        mean = 1.0 - 3.0 * t**2 + 2.0 * t**3
+        mean = self._mean_at(self._effective_distance(distance, walls_crossed, extra_loss_db))
         var = self.var_max * 4.0 * mean * (1.0 - mean)
         return np.asarray(mean, dtype=np.float64), np.asarray(var, dtype=np.float64)
 

@@ -32,11 +32,11 @@ import numpy as np
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
+from commsnav.core.kinematics import centre_pose, point_of
 from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task
 from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.core.planner.plan import Plan
-from commsnav.drivers.base import centre_pose, point_of
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
 from commsnav.drivers.radio import RadioLink

@@ -18,10 +18,11 @@ from typing import TYPE_CHECKING, Any
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.codec import team_tag
 from commsnav.core.errors import CommsnavError
+from commsnav.core.kinematics import centre_pose
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
 from commsnav.deploy.agent import Agent, StaticBase
-from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, centre_pose
+from commsnav.drivers.base import Geometry, RoboClawBase, Wiring
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError
 from commsnav.drivers.localisation import OdometryPose, PoseSource, UdpPose

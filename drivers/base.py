@@ -29,7 +29,8 @@ the RoboClaw's SpeedM1M2 as ``QPPS = v / (pi D) * gear * ppr`` (D = 0.10 m, gear
 2000 pulses per motor revolution: 1 m/s is 244,144 QPPS, 0.8 m/s 195,315).
 
 Odometry integrates the encoder increments along arcs (exact for constant wheel speeds).
-The pure functions are tested on their own; :class:`RoboClawBase` is the thin I/O class.
+The pure kinematics live in :mod:`commsnav.core.kinematics` (the simulator's differential
+drive calls the same functions); :class:`RoboClawBase` is the thin I/O class.
 """
 
 from __future__ import annotations
@@ -41,12 +42,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import serial
 from basicmicro import Basicmicro
 from basicmicro.exceptions import BasicmicroError
 
 from commsnav.core.arrays import FloatArray
+from commsnav.core.kinematics import (
+    DriveGeometry,
+    integrate_odometry,
+    point_to_unicycle,
+    saturate_wheels,
+    unicycle_to_point,
+    unicycle_to_wheels,
+    wheels_to_unicycle,
+)
 from commsnav.drivers.errors import HardwareError
 
 # basicmicro logs every failed attempt; the errors raised here say what matters
@@ -56,16 +65,12 @@ DEFAULT_BAUD = 38400
 
 
 @dataclass(frozen=True)
-class Geometry:
-    """The Scarab's drive (field notes section 4) and the linearisation offset."""
+class Geometry(DriveGeometry):
+    """The Scarab's drive and linearisation offset (``DriveGeometry``), and its encoders."""
 
-    axle: float = 0.255
     wheel_diameter: float = 0.10
     gear: float = 38.35
     ppr: float = 2000.0
-    max_wheel_speed: float = 0.8
-    max_accel: float = 1.0
-    offset: float = 0.20
 
     @property
     def counts_per_metre(self) -> float:
@@ -113,76 +118,9 @@ class Wiring:
         return self.left_sign * ch[self.left - 1], self.right_sign * ch[self.right - 1]
 
 
-def point_to_unicycle(velocity: FloatArray, theta: float, offset: float) -> tuple[float, float]:
-    """Point velocity (vx, vy) of P to (v, omega) (the feedback linearisation)."""
-    c, s = math.cos(theta), math.sin(theta)
-    vx, vy = float(velocity[0]), float(velocity[1])
-    return c * vx + s * vy, (-s * vx + c * vy) / offset
-
-
-def unicycle_to_point(v: float, omega: float, theta: float, offset: float) -> FloatArray:
-    """(v, omega) to the velocity of P (the forward map)."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([c * v - s * offset * omega, s * v + c * offset * omega])
-
-
-def unicycle_to_wheels(v: float, omega: float, axle: float) -> tuple[float, float]:
-    """(v, omega) to (left, right) wheel speeds, m/s."""
-    return v - 0.5 * axle * omega, v + 0.5 * axle * omega
-
-
-def wheels_to_unicycle(left: float, right: float, axle: float) -> tuple[float, float]:
-    """(left, right) wheel speeds to (v, omega)."""
-    return 0.5 * (left + right), (right - left) / axle
-
-
-def saturate_wheels(
-    target: tuple[float, float], previous: tuple[float, float], dt: float, max_speed: float, max_accel: float
-) -> tuple[float, float]:
-    """Limit wheel speeds to ``max_speed`` and their change to ``max_accel * dt``.
-
-    Each limit scales the two wheels by one factor (the speed limit scales the target, the
-    acceleration limit the step from ``previous``), so the turn's curvature is kept by the
-    speed limit and the step's direction by the acceleration limit.
-    """
-    left, right = target
-    peak = max(abs(left), abs(right))
-    if peak > max_speed:
-        left, right = left * max_speed / peak, right * max_speed / peak
-    dl, dr = left - previous[0], right - previous[1]
-    step = max(abs(dl), abs(dr))
-    room = max_accel * dt
-    if step > room:
-        dl, dr = dl * room / step, dr * room / step
-    return previous[0] + dl, previous[1] + dr
-
-
 def wheel_to_qpps(speed: float, geometry: Geometry) -> int:
     """Wheel speed (m/s) to encoder counts per second, rounded."""
     return int(round(speed * geometry.counts_per_metre))
-
-
-def integrate_odometry(pose: FloatArray, left: float, right: float, axle: float) -> FloatArray:
-    """Move the axle-centre pose (x, y, theta) by wheel travels ``left``, ``right`` (m), on an arc."""
-    x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
-    ds, dtheta = 0.5 * (left + right), (right - left) / axle
-    if abs(dtheta) < 1e-9:
-        dx, dy = ds * math.cos(theta + 0.5 * dtheta), ds * math.sin(theta + 0.5 * dtheta)
-    else:
-        radius = ds / dtheta
-        dx = radius * (math.sin(theta + dtheta) - math.sin(theta))
-        dy = -radius * (math.cos(theta + dtheta) - math.cos(theta))
-    return np.array([x + dx, y + dy, math.atan2(math.sin(theta + dtheta), math.cos(theta + dtheta))])
-
-
-def point_of(pose: FloatArray, offset: float) -> FloatArray:
-    """Position of the controlled point P of an axle-centre pose (x, y, theta)."""
-    return np.array([pose[0] + offset * math.cos(pose[2]), pose[1] + offset * math.sin(pose[2])])
-
-
-def centre_pose(point: FloatArray, theta: float, offset: float) -> FloatArray:
-    """The axle-centre pose (x, y, theta) whose controlled point P is at ``point``."""
-    return np.array([point[0] - offset * math.cos(theta), point[1] - offset * math.sin(theta), theta])
 
 
 def _signed32(value: int) -> int:

@@ -16,17 +16,17 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
+from commsnav.core.control.messages import CoordinatorCommand
 
-
-@dataclass(frozen=True)
-class CoordinatorCommand:
-    """What the coordinator sends robot ``robot`` in a round."""
-
-    robot: int
-    waypoint: int
-    target: FloatArray  # (2,)
-    previous: FloatArray  # (2,): the waypoint before, where the planned segment starts
-    alpha: FloatArray  # (N, K): the robot's routing row
+__all__ = [
+    "CentralPlan",
+    "CentralRobotState",
+    "CoordinatorCommand",
+    "CoordinatorState",
+    "central_initial",
+    "central_step",
+    "coordinator_step",
+]
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,23 @@ Body::
 5 robots and 1 flow make a 42-byte body: one 50-byte chunk. The message's arrays survive float32
 (core/control/messages.py), so only ``t`` needs float64.
 
+The centralized system's coordination bodies start with a zero byte (a neighbour message
+always has N >= 1 there), then their kind::
+
+    PositionReport (kind 1)            CoordinatorCommand (kind 2)
+    0  1  0                            0  1  0
+    1  1  kind = 1                     1  1  kind = 2
+    2  1  robot                        2  1  robot
+    3  8  t, float64                   3  1  n
+    11 8  position, 2 x float32        4  1  k
+                                       5  2  waypoint, u16
+                                       7  8  target, 2 x float32
+                                       15 8  previous, 2 x float32
+                                       23 4NK alpha, N x K float32
+
+A report is 19 bytes, a command for 5 robots and 1 flow 43 bytes: one chunk each.
+:func:`encode_body` and :func:`decode_body` handle every kind.
+
 Reassembly (:class:`Reassembler`) accepts chunks in any order and with duplicates, delivers
 each (sender, seq) at most once, and drops partial messages that are *stale*: more than
 ``window`` sequence numbers behind the newest seen from that sender, or older than
@@ -43,11 +60,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from commsnav.core.control.messages import NeighbourMessage
+from commsnav.core.control.messages import ControlBody, CoordinatorCommand, NeighbourMessage, PositionReport
 
 VERSION = 1
 CHUNK_HEADER = struct.Struct("<BBHHBB")
 BODY_HEADER = struct.Struct("<BBd")
+REPORT = struct.Struct("<BBBd2f")
+COMMAND_HEADER = struct.Struct("<BBBBBH4f")
+KIND_REPORT = 1
+KIND_COMMAND = 2
 DEFAULT_MAX_PAYLOAD = 100
 MAX_CHUNKS = 255
 
@@ -114,6 +135,63 @@ def decode_message(sender: int, body: bytes, n: int | None = None, k: int | None
     )
 
 
+def encode_body(body: ControlBody) -> bytes:
+    """Encode any control message as a body (neighbour message, report or command).
+
+    Raises:
+        CodecError: the shapes or indices do not fit the format.
+    """
+    if isinstance(body, NeighbourMessage):
+        return encode_message(body)
+    if isinstance(body, PositionReport):
+        if not 0 <= body.robot <= 255:
+            raise CodecError(f"robot {body.robot} does not fit the format (0..255)")
+        x, y = np.asarray(body.position, dtype=np.float64).reshape(2)
+        return REPORT.pack(0, KIND_REPORT, body.robot, float(body.t), x, y)
+    alpha = np.asarray(body.alpha, dtype=np.float64)
+    if alpha.ndim != 2 or not (1 <= alpha.shape[0] <= 255 and 1 <= alpha.shape[1] <= 255):
+        raise CodecError(f"alpha must be N x K with 1 <= N, K <= 255, got shape {alpha.shape}")
+    if not (0 <= body.robot <= 255 and 0 <= body.waypoint <= 0xFFFF):
+        raise CodecError(f"robot {body.robot} or waypoint {body.waypoint} does not fit the format")
+    tx, ty = np.asarray(body.target, dtype=np.float64).reshape(2)
+    px, py = np.asarray(body.previous, dtype=np.float64).reshape(2)
+    head = COMMAND_HEADER.pack(0, KIND_COMMAND, body.robot, alpha.shape[0], alpha.shape[1], body.waypoint,
+                               tx, ty, px, py)
+    return head + alpha.ravel().astype("<f4").tobytes()
+
+
+def decode_body(sender: int, body: bytes, n: int | None = None, k: int | None = None) -> ControlBody:
+    """Decode a body of any kind (see the module docstring).
+
+    Raises:
+        CodecError: truncated, padded, of an unknown kind or for another team shape.
+    """
+    if len(body) < 2 or body[0] != 0:
+        return decode_message(sender, body, n, k)
+    if body[1] == KIND_REPORT:
+        if len(body) != REPORT.size:
+            raise CodecError(f"report of {len(body)} bytes, expected {REPORT.size}")
+        _, _, robot, t, x, y = REPORT.unpack(body)
+        return PositionReport(int(robot), float(t), np.array([x, y], dtype=np.float64))
+    if body[1] != KIND_COMMAND or len(body) < COMMAND_HEADER.size:
+        raise CodecError(f"unknown control body (kind {body[1]}, {len(body)} bytes)")
+    _, _, robot, bn, bk, waypoint, tx, ty, px, py = COMMAND_HEADER.unpack_from(body)
+    if (n is not None and bn != n) or (k is not None and bk != k):
+        raise CodecError(f"command for N={bn}, K={bk}; expected N={n}, K={k}")
+    if len(body) != COMMAND_HEADER.size + 4 * bn * bk:
+        raise CodecError(f"command of {len(body)} bytes, expected {COMMAND_HEADER.size + 4 * bn * bk}")
+    alpha = np.frombuffer(body, dtype="<f4", offset=COMMAND_HEADER.size).astype(np.float64).reshape(bn, bk)
+    return CoordinatorCommand(int(robot), int(waypoint), np.array([tx, ty]), np.array([px, py]), alpha)
+
+
+def chunk_count(body_bytes: int, max_payload: int = DEFAULT_MAX_PAYLOAD) -> int:
+    """Radio payloads (chunks) a body of ``body_bytes`` needs, each at most ``max_payload`` bytes."""
+    room = max_payload - CHUNK_HEADER.size
+    if room <= 0:
+        raise CodecError(f"max_payload {max_payload} leaves no room for data after the chunk header")
+    return max(1, -(-body_bytes // room))
+
+
 def chunk_body(
     body: bytes, sender: int, seq: int, team: int, max_payload: int = DEFAULT_MAX_PAYLOAD
 ) -> list[bytes]:
@@ -122,10 +200,8 @@ def chunk_body(
     Raises:
         CodecError: ``max_payload`` leaves no room for data, or the body needs over 255 chunks.
     """
+    count = chunk_count(len(body), max_payload)
     room = max_payload - CHUNK_HEADER.size
-    if room <= 0:
-        raise CodecError(f"max_payload {max_payload} leaves no room for data after the chunk header")
-    count = max(1, -(-len(body) // room))
     if count > MAX_CHUNKS:
         raise CodecError(f"a {len(body)}-byte message needs {count} chunks, more than {MAX_CHUNKS}")
     head = [CHUNK_HEADER.pack(VERSION, sender, team & 0xFFFF, seq & 0xFFFF, i, count) for i in range(count)]

@@ -9,8 +9,15 @@ to robot ``j``). A receiver ``i`` reads ``alpha[i, :]`` as the flow the sender p
 
 All arrays hold float values that survive a round trip through float32, so a driver can pack
 a message as ``2 + K + N*K`` float32 numbers (5 robots, 1 flow: 48 bytes plus the header).
-Encoding is left to ``drivers/``; :meth:`NeighbourMessage.to_dict` /
+The binary encoding is :mod:`commsnav.core.control.codec`; :meth:`NeighbourMessage.to_dict` /
 :meth:`NeighbourMessage.from_dict` give a JSON-able form for logs and tests.
+
+The centralized system's coordination travels as :class:`PositionReport` (a robot to the
+coordinator) and :class:`CoordinatorCommand` (the coordinator to a robot). Whatever carries
+them (the simulated medium, the XBee) takes an :class:`Outgoing` from the sender and hands the
+receiver a :class:`Received`, which adds the sender's sequence number: one counter per sender,
++1 per message it sends, as the radio's chunk header carries it (a receiver can tell from the
+gaps how many of a sender's broadcasts it missed).
 """
 
 from __future__ import annotations
@@ -89,3 +96,73 @@ class NeighbourMessage:
             lam=lam,
             alpha=alpha.reshape(-1, lam.shape[0]),
         )
+
+
+@dataclass(frozen=True)
+class PositionReport:
+    """A robot tells the coordinator where it is (centralized system, paper section 3.1).
+
+    Attributes:
+        robot: index of the reporting robot.
+        t: time of the report, s.
+        position: where the robot believes it is, shape (2,), m.
+    """
+
+    robot: int
+    t: float
+    position: FloatArray
+
+
+@dataclass(frozen=True)
+class CoordinatorCommand:
+    """What the coordinator sends robot ``robot``: its waypoint and its routing row.
+
+    Attributes:
+        robot: index of the robot it is for.
+        waypoint: index of the waypoint set the team is heading to.
+        target: (2,) the robot's waypoint.
+        previous: (2,) the waypoint before, where the planned segment starts.
+        alpha: (N, K) the robot's routing row.
+    """
+
+    robot: int
+    waypoint: int
+    target: FloatArray
+    previous: FloatArray
+    alpha: FloatArray
+
+
+ControlBody = NeighbourMessage | PositionReport | CoordinatorCommand
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    """A control message handed to the radio.
+
+    Attributes:
+        sender: index of the robot that sends it.
+        destination: index of the robot it is for, or None for a broadcast to every robot in
+            range (one hop).
+        body: what it says.
+    """
+
+    sender: int
+    destination: int | None
+    body: ControlBody
+
+
+@dataclass(frozen=True)
+class Received:
+    """A control message as a robot received it.
+
+    Attributes:
+        sender: index of the robot that sent it.
+        seq: the sender's u16 sequence number of this message.
+        destination: as sent (None: a broadcast).
+        body: what it says.
+    """
+
+    sender: int
+    seq: int
+    destination: int | None
+    body: ControlBody

@@ -12,6 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from commsnav.core.mission.world_spec import KinematicsSpec, LocalisationSpec, MediumSpec, WorldSpec
+
 Point = tuple[float, float]
 Probability = Annotated[float, Field(gt=0.0, le=1.0)]
 
@@ -183,6 +185,27 @@ class SimulationSpec(_Strict):
     events: list[Annotated[StallEvent | FailureEvent, Field(discriminator="type")]] = Field(
         default_factory=list
     )
+    medium: MediumSpec = Field(default_factory=MediumSpec, description="The radio medium (world_spec.py).")
+    ideal_control: bool | None = Field(
+        default=None,
+        description="Control messages on a free side channel (default: true with the ideal medium, "
+        "else false).",
+    )
+    kinematics: KinematicsSpec = Field(default_factory=KinematicsSpec)
+    localisation: LocalisationSpec = Field(default_factory=LocalisationSpec)
+
+    @model_validator(mode="after")
+    def _control_needs_airtime(self) -> SimulationSpec:
+        if self.medium.model == "ideal" and self.ideal_control is False:
+            raise ValueError(
+                "ideal_control: false needs medium: shared (the ideal medium has no airtime to spend)"
+            )
+        return self
+
+    @property
+    def control_is_ideal(self) -> bool:
+        """Whether control messages travel on the free side channel."""
+        return self.medium.model == "ideal" if self.ideal_control is None else self.ideal_control
 
 
 class MissionSpec(_Strict):
@@ -199,3 +222,6 @@ class MissionSpec(_Strict):
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+    world: WorldSpec = Field(
+        default_factory=WorldSpec, description="How the true channel departs from the model."
+    )

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from basicmicro import Basicmicro
 
-from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, point_of, wheel_to_qpps
+from commsnav.core.kinematics import point_of
+from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, wheel_to_qpps
 from commsnav.drivers.clock import ScaledClock
 from commsnav.drivers.errors import HardwareError
 from commsnav.drivers.testbed.roboclaw import EmulatedRoboClaw, crc16

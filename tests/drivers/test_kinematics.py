@@ -1,4 +1,5 @@
-"""Pure kinematics of the base: feedback linearisation, saturation, encoder units, odometry."""
+"""Kinematics of the base (core/kinematics.py, which the simulator shares): feedback linearisation,
+saturation, odometry; and the driver's encoder units and wiring."""
 
 import math
 
@@ -7,17 +8,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from commsnav.drivers.base import (
-    Geometry,
-    Wiring,
+from commsnav.core.kinematics import (
     integrate_odometry,
     point_to_unicycle,
     saturate_wheels,
     unicycle_to_point,
     unicycle_to_wheels,
-    wheel_to_qpps,
     wheels_to_unicycle,
 )
+from commsnav.drivers.base import Geometry, Wiring, wheel_to_qpps
 
 G = Geometry()
 SPEED = st.floats(-2.0, 2.0, allow_nan=False)
