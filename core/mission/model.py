@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
-from commsnav.core.channel import ChannelModel, FinkChannel, PolynomialChannel
+from commsnav.core.channel import FinkChannel, PolynomialChannel
 from commsnav.core.maps import Map
 from commsnav.core.mission.spec import ChannelSpec, MissionSpec, Point
 
@@ -59,12 +59,12 @@ class Mission:
             return (float(x), float(y))
         return (float(where[0]), float(where[1]))
 
-    def channel(self) -> ChannelModel:
+    def channel(self) -> FinkChannel | PolynomialChannel:
         """The mission's channel model, with the map's walls for the multi-wall loss."""
         return build_channel(self.spec.channel, self.map)
 
 
-def build_channel(c: ChannelSpec, the_map: Map) -> ChannelModel:
+def build_channel(c: ChannelSpec, the_map: Map) -> FinkChannel | PolynomialChannel:
     """The channel model a channel section describes, with the map's walls (multi-wall loss)."""
     walls, weights = the_map.walls, the_map.wall_weights
     if c.model == "polynomial":

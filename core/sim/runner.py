@@ -1,30 +1,35 @@
 """The fixed-step, seeded simulation loop (no threads, no sleeping).
 
-Every ``dt`` the world moves the robots by their held velocity commands, the true channel is
-drawn, and the packet network carries traffic for the slots of that step. Every
-``1 / controller.rate_hz`` seconds the team (one of the three systems) runs one round: each
-robot's controller step, with messages carried over the same true channel. The loop is a
-generator of :class:`Tick` records, one per round, so the caller decides what to log; its
+Every ``dt`` the robots' kinematics propose a move from their held velocity commands and the
+world keeps the valid ones; the radio medium carries the slots of that step (the data and the
+control frames). Every ``1 / controller.rate_hz`` seconds the true channel is redrawn and the
+team (one of the three systems) runs one round: each robot's controller step on the position
+it believes and the messages it received, its new messages handed to the transport. The loop
+is a generator of :class:`Tick` records, one per round, so the caller decides what to log; its
 return value is the run's :class:`~commsnav.core.metrics.RunOutcome`. :func:`run_to_end`
 drives it with a callback per tick.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
+from commsnav.core.control.messages import Outgoing, Received
 from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
 from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.mission.team import flow_labels, routing_spec
+from commsnav.core.sim.bodies import Localisation, make_bodies
 from commsnav.core.sim.events import EventState, resolve_events, update_events
-from commsnav.core.sim.fading import ShadowingField, true_success
-from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork, SlidingRate, slots_between
+from commsnav.core.sim.medium import MediumCounters
+from commsnav.core.sim.network import SlidingRate, slots_between
+from commsnav.core.sim.transport import build_network
+from commsnav.core.sim.truth import TrueWorld
 from commsnav.core.sim.world import NO_CONTACT, World
 
 
@@ -37,12 +42,14 @@ class TeamOutput:
         alpha: (N, N, K) routing time shares the radios use until the next round.
         margins: (N, K) the margin a_i^k each robot believes (eq. 1).
         waypoint: (N,) index of each robot's current waypoint.
+        outbox: the control messages the robots (and a coordinator) send this round.
     """
 
     velocity: FloatArray
     alpha: FloatArray
     margins: FloatArray
     waypoint: IntArray
+    outbox: tuple[Outgoing, ...] = ()
 
 
 class Team(Protocol):
@@ -53,10 +60,16 @@ class Team(Protocol):
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        p_true: FloatArray,
-        rng: np.random.Generator,
+        inboxes: Sequence[Sequence[Received]],
     ) -> TeamOutput:
-        """Run one round at time ``t`` given the world's true positions and channel."""
+        """Run one round at time ``t``.
+
+        Args:
+            t: simulated time, s.
+            positions: (N, 2) where each robot believes it is (its localisation).
+            alive: (N,) robots that have not failed.
+            inboxes: per robot, the control messages it received since the last round.
+        """
         ...
 
 
@@ -77,6 +90,7 @@ class Tick:
         alpha: (N, N, K) routing shares the radios use until the next round.
         notices: texts of the events that fired since the previous tick.
         collisions: contacts counted so far in the run.
+        medium: the radio medium's per-robot counters so far (zeros with the ideal medium).
     """
 
     t: float
@@ -90,6 +104,7 @@ class Tick:
     alpha: FloatArray
     notices: tuple[str, ...]
     collisions: int
+    medium: MediumCounters
 
 
 Simulation = Generator[Tick, None, RunOutcome]
@@ -121,15 +136,18 @@ def simulate(
     rng: np.random.Generator,
     duration: float | None = None,
     linger: float = 0.0,
+    world: TrueWorld | None = None,
 ) -> Simulation:
     """Run a mission with a team until the task is done (plus ``linger`` s) or time runs out.
 
     Args:
         mission: the mission (map, robots, channel, simulation parameters, events).
         team: the system under test.
-        rng: the only source of randomness (shadowing, fading, packets, messages).
+        rng: the only source of randomness (world, fading, medium, messages).
         duration: simulated seconds at most (default: the mission's).
         linger: seconds to keep running after the task is done.
+        world: the trial's true world, if the caller drew it (``TrueWorld.create(mission,
+            rng)`` with the same generator, to record it); drawn here otherwise.
 
     Yields:
         One :class:`Tick` per controller round.
@@ -142,14 +160,11 @@ def simulate(
     n = len(mission.ids)
     spec = routing_spec(mission)
     k = len(spec.flows)
-    channel = mission.channel()
-    world = World(
-        mission.map,
-        np.array([r.radius for r in mission.spec.robots]),
-        np.array([r.max_speed for r in mission.spec.robots]),
-    )
-    shadow = ShadowingField.create(n, sim.shadowing_db, sim.correlation_distance, rng)
-    network = PacketNetwork(n, [(f.source, f.destination) for f in spec.flows], DEFAULT_QUEUE_CAP, rng)
+    max_speed = np.array([r.max_speed for r in mission.spec.robots])
+    world_map = World(mission.map, np.array([r.radius for r in mission.spec.robots]), max_speed)
+    truth = TrueWorld.create(mission, rng) if world is None else world
+    medium, transport = build_network(mission, truth, rng)
+    bodies = make_bodies(sim.kinematics, mission.starts, max_speed)
     window = SlidingRate(max(1, int(round(sim.window * sim.packet_rate))), k)
     events = resolve_events(mission)
     event_state = EventState.initial(len(events))
@@ -158,12 +173,14 @@ def simulate(
 
     dt = sim.dt
     round_every = max(1, int(round(1.0 / (mission.spec.controller.rate_hz * dt))))
+    localisation = Localisation(sim.localisation, n, round_every * dt)
     x = mission.starts.copy()
     contact = NO_CONTACT
     collisions = 0
     stalled = np.zeros(n, dtype=bool)
     failed = np.zeros(n, dtype=bool)
-    p_true = true_success(channel, x, shadow, sim.fast_fading, rng)
+    links = truth.links(x, rng)
+    medium.set_links(links)
     out: TeamOutput | None = None
     times: list[float] = []
     rates: list[FloatArray] = []
@@ -178,9 +195,11 @@ def simulate(
         notices.extend(f.text for f in fired)
         progress = update_progress(task, progress, t, x)
         if step % round_every == 0:
-            out = team.round(t, x, ~failed, p_true, rng)
+            inboxes = transport.collect(links, ~failed, rng)
+            out = team.round(t, localisation.believed(x, rng), ~failed, inboxes)
+            transport.send([m for m in out.outbox if not failed[m.sender]], t)
             speed = np.where(
-                stalled | failed, 0.0, np.minimum(np.linalg.norm(out.velocity, axis=1), world.max_speed)
+                stalled | failed, 0.0, np.minimum(np.linalg.norm(out.velocity, axis=1), max_speed)
             )
             rate_now = window.rate()
             times.append(t)
@@ -198,18 +217,23 @@ def simulate(
                 alpha=out.alpha,
                 notices=tuple(notices),
                 collisions=collisions,
+                medium=medium.counters(),
             )
             notices = []
         if step == steps or (progress.done and t >= progress.done_at + linger):
             break
         assert out is not None
-        x, contact, new = world.step(x, out.velocity, dt, stalled | failed, contact)
+        frozen = stalled | failed
+        proposed = bodies.propose(x, out.velocity, dt, frozen)
+        x, contact, new = world_map.settle(x, proposed, frozen, contact)
+        bodies.commit(np.all(x == proposed, axis=1))
         collisions += new
         if (step + 1) % round_every == 0 or step + 1 == steps:
             # the true channel is redrawn at the round rate: fast fading is i.i.d. per round
-            p_true = true_success(channel, x, shadow, sim.fast_fading, rng)
+            links = truth.links(x, rng)
+            medium.set_links(links)
         slots = slots_between(t, t + dt, sim.packet_rate)
-        delivered = network.advance(out.alpha, p_true, ~failed, slots)
+        delivered = medium.advance(out.alpha, ~failed, slots, t)
         window.push(delivered, slots)
 
     t_arr = np.asarray(times)

@@ -1,15 +1,20 @@
 """The three systems of the paper as simulated teams: hybrid, centralized, distributed.
 
 * ``hybrid`` (section 3.3): the global plan once, then only local communication; every robot
-  runs :func:`commsnav.core.control.controller.step` on the messages it heard.
+  runs :func:`commsnav.core.control.controller.step` on the messages it heard and broadcasts
+  its own.
 * ``centralized`` (section 3.1): the plan executed with synchronised waypoints by a
-  coordinator that sees every robot (an ideal link to it, as a motion-capture and wired
-  testbed gives) and the planner's routing.
+  coordinator on the access point, with the planner's routing. Every round each robot sends
+  the coordinator a :class:`~commsnav.core.control.messages.PositionReport` and the
+  coordinator sends every robot a :class:`~commsnav.core.control.messages.CoordinatorCommand`
+  (multi-hop unicasts through the team on the shared medium); a robot acts on the last
+  command it received. With ``simulation.ideal_control`` the coordinator sees every robot and
+  its commands take effect in the same round, as in a motion-capture, wired testbed.
 * ``distributed`` (section 3.2): no global plan; the same controller as the hybrid one given
   only the final formation as its goal, so it must find its way by the navigation function.
 
-Messages between robots cross the simulated channel: robot j hears robot i's broadcast of a
-round with the link's true success probability.
+Every team gets the positions the robots believe and the messages they received; what they
+send goes back to the runner's transport (:mod:`.transport`).
 """
 
 from __future__ import annotations
@@ -24,7 +29,13 @@ from commsnav.core.control import centralized as central
 from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.control.dual_routing import network_margins
-from commsnav.core.control.messages import NeighbourMessage
+from commsnav.core.control.messages import (
+    CoordinatorCommand,
+    NeighbourMessage,
+    Outgoing,
+    PositionReport,
+    Received,
+)
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import routing_spec
 from commsnav.core.sim.runner import Team, TeamOutput
@@ -33,70 +44,54 @@ SystemName = Literal["hybrid", "centralized", "distributed"]
 SYSTEMS: tuple[SystemName, ...] = ("hybrid", "centralized", "distributed")
 
 
-def deliver(
-    outboxes: Sequence[NeighbourMessage | None], p: FloatArray, alive: BoolArray, rng: np.random.Generator
-) -> list[list[NeighbourMessage]]:
-    """Carry every broadcast to every other robot with the link's success probability."""
-    n = len(outboxes)
-    heard = rng.random((n, n)) < p
-    inboxes: list[list[NeighbourMessage]] = [[] for _ in range(n)]
-    for i, msg in enumerate(outboxes):
-        if msg is None or not alive[i]:
-            continue
-        for j in np.flatnonzero(heard[i] & alive).tolist():
-            if j != i:
-                inboxes[j].append(msg)
-    return inboxes
-
-
 class LocalTeam:
     """Hybrid or distributed: every robot runs its own controller on what it hears."""
 
     def __init__(self, configs: list[ControllerConfig]) -> None:
         self.configs = configs
         self.states: list[ControllerState] = [start_state(c) for c in configs]
-        self.outboxes: list[NeighbourMessage | None] = [None] * len(configs)
 
     def round(
         self,
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        p_true: FloatArray,
-        rng: np.random.Generator,
+        inboxes: Sequence[Sequence[Received]],
     ) -> TeamOutput:
-        """Deliver last round's broadcasts, then run every alive robot's controller step."""
+        """Run every alive robot's controller step on its inbox; each broadcasts its message."""
         n = len(self.configs)
-        inboxes = deliver(self.outboxes, p_true, alive, rng)
         k = self.configs[0].flows.a_min.shape[0]
         velocity = np.zeros((n, 2))
         alpha = np.zeros((n, n, k))
         margins = np.zeros((n, k))
         waypoint = np.zeros(n, dtype=np.int64)
+        outbox: list[Outgoing] = []
         for i, config in enumerate(self.configs):
             if not alive[i]:
-                self.outboxes[i] = None
                 waypoint[i] = self.states[i].curator.index
                 continue
-            self.states[i], velocity[i], self.outboxes[i] = step(
-                config, self.states[i], t, positions[i], inboxes[i]
-            )
+            heard = [m.body for m in inboxes[i] if isinstance(m.body, NeighbourMessage)]
+            self.states[i], velocity[i], msg = step(config, self.states[i], t, positions[i], heard)
+            outbox.append(Outgoing(i, None, msg))
             alpha[i] = self.states[i].routing.alpha
             margins[i] = self.states[i].routing.margin
             waypoint[i] = self.states[i].curator.index
-        return TeamOutput(velocity, alpha, margins, waypoint)
+        return TeamOutput(velocity, alpha, margins, waypoint, tuple(outbox))
 
 
 class CentralizedTeam:
-    """Synchronised waypoints from a coordinator, routing from the planner."""
+    """Synchronised waypoints from a coordinator on the access point, routing from the planner."""
 
     def __init__(self, mission: Mission, waypoints: WaypointSchedule) -> None:
         self.plan = central.CentralPlan(waypoints.formations, waypoints.alphas)
         self.delta = mission.spec.controller.delta
         self.max_speed = [r.max_speed for r in mission.spec.robots]
         self.static = [r.is_static for r in mission.spec.robots]
+        self.ideal = mission.spec.simulation.control_is_ideal
+        self.hub = next(i for i, r in enumerate(mission.spec.robots) if r.role == "access_point")
         n, k = waypoints.alphas.shape[1], waypoints.alphas.shape[3]
         self.coordinator = central.CoordinatorState()
+        self.known = mission.starts.copy()  # where the coordinator believes every robot is
         self.states = [central.central_initial(i, x, n, k) for i, x in enumerate(mission.starts)]
         spec = routing_spec(mission)
         self._destinations = np.array([f.destination for f in spec.flows])
@@ -107,30 +102,47 @@ class CentralizedTeam:
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        p_true: FloatArray,
-        rng: np.random.Generator,
+        inboxes: Sequence[Sequence[Received]],
     ) -> TeamOutput:
-        """One round of global coordination, then every robot's step on its command."""
-        self.coordinator, commands = central.coordinator_step(
-            self.plan, self.coordinator, positions, self.delta
-        )
+        """The coordinator's round on what it was told, then every robot's step on its command."""
         n = len(self.states)
         k = self.plan.alphas.shape[3]
+        outbox: list[Outgoing] = []
+        commands: list[list[CoordinatorCommand]] = [[] for _ in range(n)]
+        if self.ideal:
+            self.known = np.asarray(positions, dtype=np.float64).copy()
+        else:
+            for i in range(n):
+                commands[i] = [m.body for m in inboxes[i]
+                               if isinstance(m.body, CoordinatorCommand) and m.body.robot == i]
+            for m in inboxes[self.hub]:
+                if isinstance(m.body, PositionReport):
+                    self.known[m.body.robot] = m.body.position
+            self.known[self.hub] = positions[self.hub]
+        if self.ideal or alive[self.hub]:
+            self.coordinator, issued = central.coordinator_step(self.plan, self.coordinator, self.known, self.delta)
+            for cmd in issued:
+                if self.ideal or cmd.robot == self.hub:
+                    commands[cmd.robot].append(cmd)  # the hub's own command needs no radio
+                else:
+                    outbox.append(Outgoing(self.hub, cmd.robot, cmd))
         velocity = np.zeros((n, 2))
         alpha = np.zeros((n, n, k))
         for i in range(n):
             if not alive[i]:
                 continue
             self.states[i], v, _ = central.central_step(
-                self.states[i], t, positions[i], [commands[i]], self.max_speed[i]
+                self.states[i], t, positions[i], commands[i], self.max_speed[i]
             )
             velocity[i] = 0.0 if self.static[i] else v
             alpha[i] = self.states[i].alpha
-        mean, _ = self._matrices(positions)
+            if not self.ideal and i != self.hub:
+                outbox.append(Outgoing(i, self.hub, PositionReport(i, t, np.asarray(positions[i]).copy())))
+        mean, _ = self._matrices(self.known)
         # what the coordinator believes each robot's margin is (eq. 1, model means)
         margins = network_margins(alpha, mean, self._destinations)
-        waypoint = np.full(n, self.coordinator.waypoint, dtype=np.int64)
-        return TeamOutput(velocity, alpha, margins, waypoint)
+        waypoint = np.array([s.waypoint for s in self.states], dtype=np.int64)
+        return TeamOutput(velocity, alpha, margins, waypoint, tuple(outbox))
 
 
 def make_team(system: SystemName, mission: Mission, waypoints: WaypointSchedule) -> Team:

@@ -1,9 +1,9 @@
-"""The simulated physical world: single-integrator robots that propose, the world disposes.
+"""The simulated physical world: robots propose, the world disposes.
 
-A robot proposes its next position from its velocity command (kinematics as a pure function);
-the world validates the whole proposed formation before committing it (pyrobosim's rule):
-a robot whose disc would leave free space, or overlap another robot, does not move this step,
-and the contact is counted as a collision once, when it begins.
+A robot proposes its next position from its velocity command (its kinematics,
+:mod:`.bodies`); the world validates the whole proposed formation before committing it
+(pyrobosim's rule): a robot whose disc would leave free space, or overlap another robot, does
+not move this step, and the contact is counted as a collision once, when it begins.
 """
 
 from __future__ import annotations
@@ -52,19 +52,25 @@ class World:
     def step(
         self, x: FloatArray, u: FloatArray, dt: float, frozen: BoolArray, previous: Contact
     ) -> tuple[FloatArray, Contact, int]:
-        """Advance one step.
+        """Advance one step of single integrators (:func:`integrate`), see :meth:`settle`."""
+        proposed = integrate(x, np.where(frozen[:, None], 0.0, u), dt, self.max_speed)
+        return self.settle(x, proposed, frozen, previous)
+
+    def settle(
+        self, x: FloatArray, proposed: FloatArray, frozen: BoolArray, previous: Contact
+    ) -> tuple[FloatArray, Contact, int]:
+        """Commit the valid part of a proposed formation.
 
         Args:
             x: (N, 2) current positions.
-            u: (N, 2) velocity commands.
-            dt: time step, s.
-            frozen: (N,) robots that cannot move (stalled or failed).
+            proposed: (N, 2) where the robots' kinematics would take them.
+            frozen: (N,) robots that cannot move (stalled or failed): they stay.
             previous: the contacts of the previous step (to count only new ones).
 
         Returns:
             New positions, this step's contacts, and how many contacts are new (collisions).
         """
-        proposed = integrate(x, np.where(frozen[:, None], 0.0, u), dt, self.max_speed)
+        proposed = np.where(frozen[:, None], x, proposed)
         moving = ~frozen & np.any(proposed != x, axis=1)
         wall_hit = np.zeros(len(x), dtype=bool)
         for radius in np.unique(self.radius[moving]):

@@ -1,4 +1,9 @@
-"""The simulator end to end: determinism, the hybrid on the corner mission, events."""
+"""The simulator end to end: determinism, the hybrid on the corner mission, events.
+
+The measured behaviour of the systems is checked in the world before issue 10 (``old_world``:
+the ideal network, free control, no mismatch), which stays selectable; the new world's own
+tests are in test_world.py.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +17,7 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
-from helpers import ROOT
+from helpers import ROOT, old_world
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +50,7 @@ def test_same_seed_same_run(corner):
 
 def test_hybrid_reaches_the_goal_keeping_the_rate(corner):
     mission, wp = corner
+    mission = old_world(mission)
     ticks, out = run(mission, wp, "hybrid", seed=0)
     goal = np.array(mission.map.locations["goal"])
     # measured: goal at ~80 s, rate above a_min 98-99 % of the time, mean rate ~0.75
@@ -63,6 +69,7 @@ def test_hybrid_reaches_the_goal_keeping_the_rate(corner):
 def test_distributed_gets_stuck_before_the_corner(corner):
     """The paper's claim for the purely distributed system: a local minimum in a complex map."""
     mission, wp = corner
+    mission = old_world(mission)
     ticks, out = run(mission, wp, "distributed", seed=0, duration=150)
     assert not out.task_done
     assert ticks[-1].positions[4, 1] < 2.5  # never turned into the east corridor
@@ -70,6 +77,7 @@ def test_distributed_gets_stuck_before_the_corner(corner):
 
 def test_centralized_executes_the_plan(corner):
     mission, wp = corner
+    mission = old_world(mission)
     ticks, out = run(mission, wp, "centralized", seed=0)
     assert out.task_done and out.collisions == 0
     waypoints = [int(tk.waypoint[0]) for tk in ticks]
@@ -81,7 +89,7 @@ def test_stall_freezes_exactly_that_robot_for_its_duration():
     mission = load_mission("levine-stall")
     plan = plan_mission(mission, seed=0)
     wp = WaypointSchedule.from_plan(plan)
-    ticks, out = run(mission, wp, "hybrid", seed=0, linger=400.0)
+    ticks, out = run(old_world(mission), wp, "hybrid", seed=0, linger=400.0)
     stalled = np.array([tk.stalled for tk in ticks])
     t = np.array([tk.t for tk in ticks])
     assert stalled[:, [0, 1, 3, 4]].sum() == 0

@@ -1,9 +1,11 @@
 """Every system in SYSTEMS keeps the Team contract (as Gymnasium's checker does for envs).
 
 Each system is driven directly through ``Team.round`` in a small synthetic world (positions
-integrate the commanded velocities, a fixed link-success matrix), so the contract is checked
-on the protocol alone: output shapes and ranges, the same seed gives the same rounds, static
-robots never move, a failed robot neither moves nor routes.
+integrate the commanded velocities, a fixed link-success matrix, the messages of a round
+carried to the next by the free side channel), so the contract is checked on the protocol
+alone: output shapes and ranges, the same seed gives the same rounds, static robots never
+move, a failed robot neither moves nor routes (nor sends). Every system is checked with its
+control messages on the medium (the default) and on the ideal side channel.
 """
 
 from __future__ import annotations
@@ -16,15 +18,21 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import TeamOutput
 from commsnav.core.sim.systems import SYSTEMS, make_team
+from commsnav.core.sim.transport import IdealTransport
+from commsnav.core.sim.truth import LinkState
+from helpers import with_world
 
 ROUNDS = 60
 DT = 0.1
 
 
-@pytest.fixture(scope="module")
-def tee():
+@pytest.fixture(scope="module", params=["messages", "ideal"])
+def tee(request):
     mission = load_mission("lab-tee")
-    return mission, WaypointSchedule.from_plan(plan_mission(mission, seed=0))
+    schedule = WaypointSchedule.from_plan(plan_mission(mission, seed=0))
+    if request.param == "ideal":
+        mission = with_world(mission, ideal_control=True)
+    return mission, schedule
 
 
 def drive(mission, schedule, system, seed, fail_at=None, failed_robot=None):
@@ -34,12 +42,15 @@ def drive(mission, schedule, system, seed, fail_at=None, failed_robot=None):
     n = len(x)
     p = np.full((n, n), 0.9)
     np.fill_diagonal(p, 0.0)
+    links = LinkState(p, np.zeros((n, n)), p, np.ones((n, n)))
+    transport = IdealTransport(n, rng)
     outputs: list[TeamOutput] = []
     for r in range(ROUNDS):
         alive = np.ones(n, dtype=bool)
         if fail_at is not None and r >= fail_at:
             alive[failed_robot] = False
-        out = team.round(r * DT, x.copy(), alive, p, rng)
+        out = team.round(r * DT, x.copy(), alive, transport.collect(links, alive, rng))
+        transport.send(out.outbox, r * DT)
         outputs.append(out)
         x = x + DT * np.where(alive[:, None], out.velocity, 0.0)
     return outputs
@@ -92,3 +103,15 @@ def test_a_failed_robot_neither_moves_nor_routes(tee, system):
     for out in outs[30:]:
         assert (out.velocity[scout] == 0).all()
         assert (out.alpha[scout] == 0).all()  # it transmits nothing
+        assert all(m.sender != scout for m in out.outbox)
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_every_message_names_a_real_sender_and_destination(tee, system):
+    mission, schedule = tee
+    n = len(mission.ids)
+    sent = [m for out in drive(mission, schedule, system, seed=4) for m in out.outbox]
+    ideal_coordinator = system == "centralized" and mission.spec.simulation.control_is_ideal
+    assert bool(sent) != ideal_coordinator, "every system talks, but an ideal coordinator needs no radio"
+    for m in sent:
+        assert 0 <= m.sender < n and (m.destination is None or (0 <= m.destination < n and m.destination != m.sender))

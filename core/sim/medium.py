@@ -1,0 +1,406 @@
+"""The shared radio medium: one half-duplex channel for the whole team, modelled on the XBee.
+
+One slot is one frame time (``packet_rate`` slots per second, as in :mod:`.network`); rates
+are normalised in packets per slot, so 1.0 is still a perfect link used all the time. In every
+slot (docs/channel.md, "The medium"):
+
+1. **What each radio tries.** A radio with a control frame queued sends it (control before
+   data). Otherwise it draws (neighbour j, flow k) with probability ``alpha[i, j, k]``, the
+   routing's time shares, and tries to send a packet of flow k to j if it holds one (sources
+   are backlogged); the rest of the slot it stays quiet. alpha is what a node *tries* to use;
+   what it gets is decided below.
+2. **Carrier sensing** (CSMA, IEEE 802.15.4 CCA mode 1). The contenders start in a random
+   order (uniform start offsets within the slot); a contender defers (counted in
+   ``deferred``) when the energy of the radios already on the air, started at least the
+   vulnerable time before it, reaches the CCA threshold ``carrier_sense_dbm``. Two starts
+   closer than the vulnerable time (CCA plus receive-to-transmit turnaround) do not see each
+   other.
+3. **Reception** (SINR with capture). A radio that transmits receives nothing (half-duplex).
+   A listening radio locks onto the strongest frame on the air; it decodes it with
+   probability ``clip(mean_at_sinr(S / (1 + I)) + fading, 0, 1)``, where S is that link's SNR
+   and I the sum of the other transmitters' SNRs at the receiver. With nobody else on the air
+   this is exactly the link's success probability without interference.
+4. **Outcomes.** Data is unicast and acknowledged: a success moves the packet on exactly as
+   in :mod:`.network`; a failed relay packet stays queued and is dropped after
+   ``mac_retries`` retries (the source, backlogged, just tries again). Control frames follow
+   :mod:`.mesh`.
+
+Conservation holds per flow at all times: ``generated = delivered + queued + dropped + lost``.
+A receptions lost to other transmissions (one the receiver would have decoded alone, with the
+same draw) counts as a collision at the receiver, half-duplex misses included.
+
+Implementation: the draws of a call are made at once; the slots are stepped in order (a
+packet received in one slot can be sent on in the next), each slot vectorised over the radios
+with numpy; only the contenders' carrier sensing and the few control frames are walked in
+Python.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
+from commsnav.core.mission.world_spec import MediumSpec
+from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, route, route_tree
+from commsnav.core.sim.network import SHARE_TOL
+from commsnav.core.sim.truth import LinkState
+
+Deliver = Callable[[int, bytes, bool, float], None]  # (receiver, frame payload, broadcast, time)
+RateAtSinr = Callable[[FloatArray], FloatArray]
+
+
+@dataclass(frozen=True)
+class MediumConfig:
+    """The medium's constants (from ``simulation.medium`` and the channel's noise floor).
+
+    Attributes:
+        carrier_sense: CCA threshold as a linear SNR (energy over the noise floor), or None.
+        vulnerable: the vulnerable time as a fraction of a slot.
+        mac_retries: unicast retries after a failed attempt.
+        control_queue: control frames a radio holds.
+        max_age: control frames older than this are discarded, s.
+        slot_time: seconds per slot.
+    """
+
+    carrier_sense: float | None
+    vulnerable: float
+    mac_retries: int
+    control_queue: int
+    max_age: float
+    slot_time: float
+
+    @classmethod
+    def from_spec(cls, spec: MediumSpec, noise_dbm: float, packet_rate: float) -> MediumConfig:
+        """The constants of a mission's medium section."""
+        cs = None if spec.carrier_sense_dbm is None else 10.0 ** ((spec.carrier_sense_dbm - noise_dbm) / 10.0)
+        return cls(cs, spec.vulnerable_time * packet_rate, spec.mac_retries, spec.control_queue,
+                   spec.max_age, 1.0 / packet_rate)
+
+
+@dataclass(frozen=True)
+class MediumCounters:
+    """Per-robot counts since the start of the run (each (N,) int64).
+
+    Attributes:
+        data_slots: slots in which the robot sent a data packet.
+        control_slots: slots in which it sent a control frame (its control airtime).
+        deferred: slots in which it wanted to send but sensed the medium busy.
+        collisions: receptions it lost to other transmissions (its own included).
+        control_dropped: control frames it discarded (queue full, too old, retries, failure).
+    """
+
+    data_slots: IntArray
+    control_slots: IntArray
+    deferred: IntArray
+    collisions: IntArray
+    control_dropped: IntArray
+
+    NAMES = ("data_slots", "control_slots", "deferred", "collisions", "control_dropped")
+
+    @classmethod
+    def zeros(cls, n: int) -> MediumCounters:
+        """No counts (the ideal medium has none)."""
+        return cls(*(np.zeros(n, dtype=np.int64) for _ in cls.NAMES))
+
+    def per_robot(self, ids: Sequence[str]) -> dict[str, dict[str, int]]:
+        """``{robot id: {counter: value}}`` for run.json."""
+        return {rid: {name: int(getattr(self, name)[i]) for name in self.NAMES} for i, rid in enumerate(ids)}
+
+
+class SharedMedium:
+    """Queues, control frames and counters of the shared medium (see the module docstring).
+
+    Attributes:
+        n: number of radios.
+        flows: (source, destination) of every flow.
+        queue_cap: packets each relay queue holds, per (node, flow).
+    """
+
+    def __init__(
+        self,
+        n: int,
+        flows: Sequence[tuple[int, int]],
+        queue_cap: int,
+        config: MediumConfig,
+        rng: np.random.Generator,
+        rate_at_sinr: RateAtSinr,
+        deliver: Deliver,
+    ) -> None:
+        """Create an idle medium.
+
+        Args:
+            n: number of radios.
+            flows: (source, destination) of every flow, node indices.
+            queue_cap: packets each relay queue holds, per (node, flow), >= 1.
+            config: the medium's constants.
+            rng: the only source of randomness.
+            rate_at_sinr: the channel's mean rate at a linear SINR.
+            deliver: called with (receiver, payload, broadcast, time) for every control frame
+                that reaches a robot it is for (every decoder of a broadcast, the destination of
+                a unicast).
+
+        Raises:
+            ValueError: on bad sizes, indices or a flow whose source is its destination.
+        """
+        if n < 1 or queue_cap < 1 or len(flows) < 1:
+            raise ValueError(f"need n >= 1, queue_cap >= 1 and a flow, got {n}, {queue_cap}, {flows}")
+        for s, d in flows:
+            if not (0 <= s < n and 0 <= d < n) or s == d:
+                raise ValueError(f"bad flow {(s, d)} for {n} nodes")
+        self.n, self.queue_cap, self.config = n, int(queue_cap), config
+        self.flows: tuple[tuple[int, int], ...] = tuple((int(s), int(d)) for s, d in flows)
+        k = len(self.flows)
+        self._rng, self._rate, self._deliver = rng, rate_at_sinr, deliver
+        self._sources = np.array([s for s, _ in self.flows])
+        self._dests = np.array([d for _, d in self.flows])
+        self._is_source = np.zeros((n, k), dtype=np.bool_)
+        self._is_source[self._sources, np.arange(k)] = True
+        self._queue = np.zeros((n, k), dtype=np.int64)
+        self._attempts = np.zeros((n, k), dtype=np.int64)
+        self._generated = np.zeros(k, dtype=np.int64)
+        self._delivered = np.zeros(k, dtype=np.int64)
+        self._dropped = np.zeros((n, k), dtype=np.int64)
+        self._lost = np.zeros((n, k), dtype=np.int64)
+        self._slots = 0
+        self.control = ControlQueues(n, config.control_queue, config.max_age)
+        self._data_slots, self._control_slots = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        self._deferred, self._collisions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        self._links: LinkState | None = None
+        self._routes: IntArray | None = None
+
+    # -- state -------------------------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        """Number of flows."""
+        return len(self.flows)
+
+    @property
+    def slots(self) -> int:
+        """Slots simulated so far."""
+        return self._slots
+
+    @property
+    def queues(self) -> IntArray:
+        """(N, K) packets queued at every relay for every flow."""
+        return self._queue.copy()
+
+    @property
+    def generated(self) -> IntArray:
+        """(K,) packets that left their source successfully."""
+        return self._generated.copy()
+
+    @property
+    def delivered(self) -> IntArray:
+        """(K,) packets delivered to their destination so far."""
+        return self._delivered.copy()
+
+    @property
+    def dropped(self) -> IntArray:
+        """(N, K) packets dropped at each node: full queue, back at the source, retries exhausted."""
+        return self._dropped.copy()
+
+    @property
+    def lost(self) -> IntArray:
+        """(N, K) packets lost in the queue of a node that failed."""
+        return self._lost.copy()
+
+    def counters(self) -> MediumCounters:
+        """The per-robot counters so far."""
+        return MediumCounters(self._data_slots.copy(), self._control_slots.copy(), self._deferred.copy(),
+                              self._collisions.copy(), self.control.dropped.copy())
+
+    # -- inputs ------------------------------------------------------------------------------
+    def set_links(self, links: LinkState) -> None:
+        """The true links until the next call (the world redraws them every round)."""
+        self._links, self._routes = links, None
+
+    def send_control(self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float) -> None:
+        """Queue a control message's frames at its origin (``destination`` None: a broadcast)."""
+        if destination is None:
+            for payload in payloads:
+                self.control.push(origin, ControlFrame(origin, BROADCAST, payload, now))
+            return
+        path = route(self._route_tree(), origin, destination)
+        if path is None:
+            self.control.dropped[origin] += len(payloads)  # no route: the radio gives up at once
+            return
+        for payload in payloads:
+            self.control.push(origin, ControlFrame(origin, destination, payload, now, path))
+
+    def _route_tree(self) -> IntArray:
+        if self._routes is None:
+            self._routes = route_tree(self._need_links().mean)
+        return self._routes
+
+    def _need_links(self) -> LinkState:
+        if self._links is None:
+            raise ValueError("set_links must be called before the medium carries anything")
+        return self._links
+
+    # -- the slots ---------------------------------------------------------------------------
+    def advance(self, alpha: FloatArray, alive: BoolArray, slots: int, now: float) -> IntArray:
+        """Simulate ``slots`` slots from time ``now`` with fixed routing, links and liveness.
+
+        Args:
+            alpha: (N, N, K) time shares, >= 0, each node's sum over (j, k) at most 1.
+            alive: (N,) which radios work; a dead radio's queues are emptied (``lost``, and the
+                control frames into ``control_dropped``).
+            slots: number of slots (>= 0).
+            now: simulated time of the first slot, s.
+
+        Returns:
+            (K,) packets of every flow delivered during these slots.
+
+        Raises:
+            ValueError: on bad shapes or shares, or before :meth:`set_links`.
+        """
+        n, k = self.n, self.k
+        alpha = np.asarray(alpha, dtype=np.float64)
+        alive = np.asarray(alive, dtype=np.bool_)
+        if alpha.shape != (n, n, k) or alive.shape != (n,) or slots < 0:
+            raise ValueError(f"expected alpha {(n, n, k)}, alive {(n,)}, slots >= 0; got "
+                             f"{alpha.shape}, {alive.shape}, {slots}")
+        shares = alpha.reshape(n, n * k)
+        if np.any(shares < 0.0) or np.any(shares.sum(axis=1) > 1.0 + SHARE_TOL):
+            raise ValueError("alpha must be >= 0 with every node's shares summing to at most 1")
+        links = self._need_links()
+        for i in np.flatnonzero(~alive).tolist():
+            self._lost[i] += self._queue[i]
+            self._queue[i] = 0
+            self._attempts[i] = 0
+            self.control.clear(i)
+        self.control.expire(now)
+        out = np.zeros(k, dtype=np.int64)
+        if slots == 0:
+            return out
+        rng = self._rng
+        cum = np.cumsum(shares, axis=1)
+        choice = (cum[None, :, :] <= rng.random((slots, n, 1))).sum(axis=2)  # (slots, n); n*k: idle
+        offsets = rng.random((slots, n))
+        draws = rng.random((slots, n, n))
+        nodes = np.arange(n)
+        for s in range(slots):
+            c = choice[s]
+            busy = c < n * k
+            j, f = np.where(busy, c // k, 0), c % k
+            holds = self._is_source[nodes, f] | (self._queue[nodes, f] > 0)
+            ctrl = self.control.pending & alive
+            data = busy & holds & alive & ~ctrl & (j != nodes)
+            want = ctrl | data
+            if want.any():
+                self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, now + s * self.config.slot_time,
+                           out)
+        self._slots += slots
+        return out
+
+    def _carrier_sense(self, want: BoolArray, offsets: FloatArray, snr: FloatArray) -> BoolArray:
+        """Which contenders transmit: in start order, those that sense no earlier transmitter."""
+        threshold = self.config.carrier_sense
+        idx = np.flatnonzero(want)
+        if threshold is None or idx.size < 2 or snr[np.ix_(idx, idx)].sum(axis=0).max() < threshold:
+            return want.copy()
+        order = idx[np.argsort(offsets[idx])].tolist()
+        tx = np.zeros(self.n, dtype=np.bool_)
+        on_air: list[int] = []
+        for i in order:
+            start = offsets[i] - self.config.vulnerable
+            energy = sum(snr[b, i] for b in on_air if offsets[b] < start)
+            if energy < threshold:
+                tx[i] = True
+                on_air.append(i)
+        return tx
+
+    def _slot(self, want: BoolArray, ctrl: BoolArray, j: IntArray, f: IntArray, offsets: FloatArray,
+              draw: FloatArray, alive: BoolArray, links: LinkState, now: float, out: IntArray) -> None:
+        snr = links.snr
+        tx = self._carrier_sense(want, offsets, snr)
+        self._deferred += want & ~tx
+        rows = np.flatnonzero(tx)
+        sig = snr[rows]  # (m, n): each transmitter's SNR at every radio
+        total = sig.sum(axis=0)
+        strongest = rows[np.argmax(sig, axis=0)]
+        listening = alive & ~tx
+        interference = np.maximum(total[None, :] - sig, 0.0)
+        p = np.clip(self._rate(sig / (1.0 + interference)) + links.fading[rows], 0.0, 1.0)
+        u = draw[rows]
+        ok = listening[None, :] & (strongest[None, :] == rows[:, None]) & (u < p)
+        alone = u < links.success[rows]
+        # who each transmission is for: its unicast receiver, or every other radio (a broadcast)
+        is_ctrl = ctrl[rows]
+        target = np.where(is_ctrl, BROADCAST, j[rows])
+        for r, i in enumerate(rows.tolist()):
+            if is_ctrl[r]:
+                target[r] = self.control.head(i).receiver
+        intended = np.zeros_like(ok)
+        uni = target >= 0
+        intended[np.flatnonzero(uni), target[uni]] = True
+        intended[~uni] = True
+        intended[~uni, rows[~uni]] = False
+        self._collisions += (intended & alone & ~ok & alive[None, :]).sum(axis=0)
+        self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
+        self._control(rows[is_ctrl], ok[is_ctrl], now)
+
+    def _data(self, senders: IntArray, j: IntArray, f: IntArray, ok: BoolArray, out: IntArray) -> None:
+        if senders.size == 0:
+            return
+        self._data_slots[senders] += 1
+        dj, df = j[senders], f[senders]
+        success = ok[np.arange(senders.size), dj]
+        relay = ~self._is_source[senders, df]
+        # a relay's failed packet waits for a retry; after mac_retries retries it is dropped
+        fi, ff = senders[relay & ~success], df[relay & ~success]
+        self._attempts[fi, ff] += 1
+        give_up = self._attempts[fi, ff] > self.config.mac_retries
+        gi, gf = fi[give_up], ff[give_up]
+        self._queue[gi, gf] -= 1
+        self._dropped[gi, gf] += 1
+        self._attempts[gi, gf] = 0
+        si, sf, sj = senders[success], df[success], dj[success]
+        from_relay = relay[success]
+        self._queue[si[from_relay], sf[from_relay]] -= 1
+        self._attempts[si[from_relay], sf[from_relay]] = 0
+        np.add.at(self._generated, sf[~from_relay], 1)
+        at_dest = sj == self._dests[sf]
+        np.add.at(self._delivered, sf[at_dest], 1)
+        np.add.at(out, sf[at_dest], 1)
+        back = ~at_dest & (sj == self._sources[sf])
+        self._dropped[sj[back], sf[back]] += 1  # a routing loop back to the source
+        onward = ~at_dest & ~back
+        rj, rf = sj[onward], sf[onward]  # receivers are distinct: each decodes one frame
+        full = self._queue[rj, rf] >= self.queue_cap
+        self._dropped[rj[full], rf[full]] += 1
+        self._queue[rj[~full], rf[~full]] += 1
+
+    def _control(self, senders: IntArray, ok: BoolArray, now: float) -> None:
+        if senders.size == 0:
+            return
+        self._control_slots[senders] += 1
+        for r, i in enumerate(senders.tolist()):
+            frame = self.control.head(i)
+            if frame.destination == BROADCAST:
+                self.control.pop(i)
+                for rx in np.flatnonzero(ok[r]).tolist():
+                    self._deliver(rx, frame.payload, True, now)
+                continue
+            hop = frame.receiver
+            if not ok[r, hop]:
+                frame.attempts += 1
+                if frame.attempts > self.config.mac_retries:
+                    self.control.drop_head(i)
+                continue
+            self.control.pop(i)
+            if hop == frame.destination:
+                self._deliver(hop, frame.payload, False, now)
+            else:
+                frame.hop, frame.attempts = frame.hop + 1, 0
+                self.control.push(hop, frame)
+
+    def record(self) -> dict[str, Any]:
+        """The medium's constants for run.json."""
+        c = self.config
+        return {"model": "shared", "carrier_sense_snr": c.carrier_sense, "vulnerable_slots": c.vulnerable,
+                "mac_retries": c.mac_retries, "control_queue": c.control_queue, "max_age": c.max_age}

@@ -1,0 +1,145 @@
+"""Control frames on the shared medium: each radio's queue, source routes and retries.
+
+A control message (a neighbour broadcast, a position report, a coordinator command) is cut
+by the codec into radio frames of at most ``max_payload`` bytes; each frame is one
+:class:`ControlFrame` and takes one slot of the medium per hop. Every radio keeps its frames
+in one FIFO of ``capacity`` frames (a full queue drops its oldest frame) and sends them before
+any data; a frame older than ``max_age`` seconds is discarded (the receiver's reassembler
+would drop it).
+
+* A **broadcast** (the neighbour messages) goes one hop, once, unacknowledged: every robot
+  that decodes it gets it (IEEE 802.15.4 broadcasts, and the XBee 802.15.4 firmware with
+  ``RR = 0``, send one frame).
+* A **unicast** (the centralized system's coordination) follows a source route fixed when it
+  enters the network: the path of least expected transmissions (ETX, De Couto et al.,
+  MobiCom 2003: ``1 / (p_ij p_ji)`` per hop, with the true mean success of the link both
+  ways) over links whose mean success is at least ``MIN_ROUTE_SUCCESS``, recomputed every
+  round from the true channel. It is an idealisation of DigiMesh's route discovery (routes
+  are always current and found for free). Each hop is an acknowledged unicast with up to
+  ``mac_retries`` retries; after that the frame is dropped.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import shortest_path
+
+from commsnav.core.arrays import FloatArray, IntArray
+
+BROADCAST = -1
+MIN_ROUTE_SUCCESS = 0.1
+
+
+@dataclass
+class ControlFrame:
+    """One radio frame of a control message on its way.
+
+    Attributes:
+        origin: the robot that sent the message.
+        destination: the robot it is for, or ``BROADCAST``.
+        payload: the frame's bytes (a codec chunk).
+        born: when the message was handed to the radio, s.
+        path: the receivers of a unicast in order (the last one is ``destination``).
+        hop: index in ``path`` of the next receiver.
+        attempts: failed attempts on the current hop.
+    """
+
+    origin: int
+    destination: int
+    payload: bytes
+    born: float
+    path: tuple[int, ...] = ()
+    hop: int = 0
+    attempts: int = 0
+
+    @property
+    def receiver(self) -> int:
+        """The robot this frame is sent to next, or ``BROADCAST``."""
+        return BROADCAST if self.destination == BROADCAST else self.path[self.hop]
+
+
+class ControlQueues:
+    """Every radio's FIFO of control frames.
+
+    Attributes:
+        pending: (N,) which radios hold a frame.
+        dropped: (N,) frames each radio discarded (full queue, too old, retries exhausted, dead).
+    """
+
+    def __init__(self, n: int, capacity: int, max_age: float) -> None:
+        self.capacity, self.max_age = capacity, max_age
+        self._queues: list[deque[ControlFrame]] = [deque() for _ in range(n)]
+        self.pending = np.zeros(n, dtype=np.bool_)
+        self.dropped = np.zeros(n, dtype=np.int64)
+
+    def push(self, node: int, frame: ControlFrame) -> None:
+        """Queue a frame at a radio (its oldest frame is dropped when the queue is full)."""
+        q = self._queues[node]
+        if len(q) >= self.capacity:
+            q.popleft()
+            self.dropped[node] += 1
+        q.append(frame)
+        self.pending[node] = True
+
+    def head(self, node: int) -> ControlFrame:
+        """The frame a radio sends next."""
+        return self._queues[node][0]
+
+    def pop(self, node: int) -> ControlFrame:
+        """Remove and return a radio's head frame."""
+        q = self._queues[node]
+        frame = q.popleft()
+        self.pending[node] = bool(q)
+        return frame
+
+    def drop_head(self, node: int) -> None:
+        """Discard a radio's head frame (counted)."""
+        self.pop(node)
+        self.dropped[node] += 1
+
+    def expire(self, now: float) -> None:
+        """Discard frames older than ``max_age`` at the head of every queue."""
+        for i in np.flatnonzero(self.pending).tolist():
+            q = self._queues[i]
+            while q and q[0].born < now - self.max_age:
+                q.popleft()
+                self.dropped[i] += 1
+            self.pending[i] = bool(q)
+
+    def clear(self, node: int) -> None:
+        """Discard everything a radio holds (it failed)."""
+        self.dropped[node] += len(self._queues[node])
+        self._queues[node].clear()
+        self.pending[node] = False
+
+    def __len__(self) -> int:
+        return sum(len(q) for q in self._queues)
+
+
+def route_tree(mean: FloatArray) -> IntArray:
+    """Predecessors (N, N) of the least-ETX paths between every pair of robots (-9999: none).
+
+    Args:
+        mean: (N, N) true mean success probability of every ordered link.
+    """
+    p = np.asarray(mean, dtype=np.float64)
+    both = p * p.T
+    usable = (p >= MIN_ROUTE_SUCCESS) & (p.T >= MIN_ROUTE_SUCCESS)
+    cost = np.where(usable, 1.0 / np.maximum(both, 1e-12), 0.0)  # 0: no edge (dense csgraph input)
+    _, pred = shortest_path(cost, method="D", directed=True, return_predecessors=True)
+    return np.asarray(pred, dtype=np.int64)
+
+
+def route(pred: IntArray, origin: int, destination: int) -> tuple[int, ...] | None:
+    """The receivers in order from ``origin`` to ``destination`` (None when unreachable)."""
+    hops = [destination]
+    node = destination
+    while node != origin:
+        node = int(pred[origin, node])
+        if node < 0:
+            return None
+        hops.append(node)
+    return tuple(reversed(hops[:-1]))

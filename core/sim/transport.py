@@ -1,0 +1,210 @@
+"""How the team's messages and data travel: the shared medium, or the old free side channel.
+
+The runner hands every round's control messages (:class:`~commsnav.core.control.messages.
+Outgoing`) to a :class:`Transport` and collects, at the next round, what each robot received
+(:class:`~commsnav.core.control.messages.Received`, with the sender's sequence number):
+
+* :class:`MediumTransport` (the default): every message is encoded with the radio's codec
+  (:mod:`commsnav.core.control.codec`), cut into frames of ``max_payload`` bytes, and carried
+  by the :class:`~.medium.SharedMedium` in the same slots as the data: a frame costs a slot
+  per hop, can collide, be deferred, dropped or lost; each robot reassembles frames with the
+  codec's :class:`~commsnav.core.control.codec.Reassembler`, so a message arrives only if all
+  its frames did, and arrives once.
+* :class:`IdealTransport` (``simulation.ideal_control: true``, and always with the ideal
+  medium): the side channel of the old simulator, free of airtime. A broadcast of one round
+  reaches robot j at the next round with the link's success probability without
+  interference (one draw per round); a unicast always arrives at the next round.
+
+:func:`build_network` makes the data network (:class:`IdealMedium`: the old
+:class:`~.network.PacketNetwork`, or the shared medium) and the matching transport.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
+from commsnav.core.control.codec import CodecError, Reassembler, chunk_body, decode_body, encode_body, team_tag
+from commsnav.core.control.messages import ControlBody, Outgoing, Received
+from commsnav.core.mission import Mission
+from commsnav.core.sim.medium import MediumConfig, MediumCounters, SharedMedium
+from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork
+from commsnav.core.sim.truth import LinkState, TrueWorld
+
+REASSEMBLY_WINDOW = 8  # sequence numbers a partial message may fall behind (the radio's default)
+
+
+class Medium(Protocol):
+    """What the runner needs from the data network."""
+
+    def set_links(self, links: LinkState) -> None:
+        """The true links until the next call."""
+        ...
+
+    def advance(self, alpha: FloatArray, alive: BoolArray, slots: int, now: float) -> IntArray:
+        """Carry ``slots`` slots of traffic; returns (K,) packets delivered per flow."""
+        ...
+
+    def counters(self) -> MediumCounters:
+        """Per-robot counters so far."""
+        ...
+
+    def record(self) -> dict[str, Any]:
+        """The network's constants for run.json."""
+        ...
+
+
+class Transport(Protocol):
+    """What the runner needs to carry control messages."""
+
+    def send(self, outbox: Sequence[Outgoing], now: float) -> None:
+        """Hand a round's messages to the radios."""
+        ...
+
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+        """What every robot received since the last call, per robot."""
+        ...
+
+
+class IdealMedium:
+    """The old packet network (:class:`~.network.PacketNetwork`) behind the :class:`Medium` protocol."""
+
+    def __init__(self, network: PacketNetwork) -> None:
+        self.network = network
+        self._p: FloatArray | None = None
+
+    def set_links(self, links: LinkState) -> None:
+        """Use the links' success probabilities (no interference in this network)."""
+        self._p = links.success
+
+    def advance(self, alpha: FloatArray, alive: BoolArray, slots: int, now: float) -> IntArray:
+        """One call of :meth:`PacketNetwork.advance`."""
+        if self._p is None:
+            raise ValueError("set_links must be called before the network carries anything")
+        return self.network.advance(alpha, self._p, alive, slots)
+
+    def counters(self) -> MediumCounters:
+        """The ideal network counts nothing per robot."""
+        return MediumCounters.zeros(self.network.n)
+
+    def record(self) -> dict[str, Any]:
+        """The network's constants for run.json."""
+        return {"model": "ideal"}
+
+
+class _Sequences:
+    """Every robot's u16 message counter, started at random as the radio does."""
+
+    def __init__(self, n: int, rng: np.random.Generator) -> None:
+        self._next = [int(v) for v in rng.integers(0, 0x10000, size=n)]
+
+    def take(self, sender: int) -> int:
+        seq = self._next[sender]
+        self._next[sender] = (seq + 1) & 0xFFFF
+        return seq
+
+
+class IdealTransport:
+    """The free side channel (see the module docstring)."""
+
+    def __init__(self, n: int, rng: np.random.Generator) -> None:
+        self.n = n
+        self._seq = _Sequences(n, rng)
+        self._pending: list[Received] = []
+
+    def send(self, outbox: Sequence[Outgoing], now: float) -> None:
+        """Keep the messages for the next round."""
+        self._pending.extend(Received(m.sender, self._seq.take(m.sender), m.destination, m.body) for m in outbox)
+
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+        """Deliver last round's messages: broadcasts with the link's success probability."""
+        inboxes: list[list[Received]] = [[] for _ in range(self.n)]
+        pending, self._pending = self._pending, []
+        if not pending:
+            return inboxes
+        heard = rng.random((self.n, self.n)) < links.success
+        for msg in pending:
+            if not alive[msg.sender]:
+                continue
+            if msg.destination is not None:
+                if alive[msg.destination]:
+                    inboxes[msg.destination].append(msg)
+                continue
+            for j in np.flatnonzero(heard[msg.sender] & alive).tolist():
+                if j != msg.sender:
+                    inboxes[j].append(msg)
+        return inboxes
+
+
+class MediumTransport:
+    """Control messages as frames on the shared medium (see the module docstring)."""
+
+    def __init__(self, n: int, k: int, team: int, max_payload: int, max_age: float,
+                 rng: np.random.Generator) -> None:
+        self.n, self.k, self.team, self.max_payload = n, k, team, max_payload
+        self.medium: SharedMedium | None = None
+        self._seq = _Sequences(n, rng)
+        self._reassemblers = [Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
+        self._inboxes: list[list[Received]] = [[] for _ in range(n)]
+        self._decoded: dict[tuple[int, int], ControlBody | None] = {}
+        self.undecodable = 0
+
+    def send(self, outbox: Sequence[Outgoing], now: float) -> None:
+        """Encode, chunk and queue every message at its sender's radio."""
+        assert self.medium is not None
+        for msg in outbox:
+            seq = self._seq.take(msg.sender)
+            chunks = chunk_body(encode_body(msg.body), msg.sender, seq, self.team, self.max_payload)
+            self.medium.send_control(msg.sender, msg.destination, chunks, now)
+
+    def on_frame(self, receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
+        """A frame reached a robot it is for (the medium's delivery callback)."""
+        done = self._reassemblers[receiver].push(payload, now)
+        if done is None:
+            return
+        sender, seq, body = done
+        key = (sender, seq)
+        if key not in self._decoded:
+            try:
+                self._decoded[key] = decode_body(sender, body, self.n, self.k)
+            except CodecError:
+                self._decoded[key] = None
+        decoded = self._decoded[key]
+        if decoded is None:
+            self.undecodable += 1
+            return
+        self._inboxes[receiver].append(Received(sender, seq, None if broadcast else receiver, decoded))
+
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+        """Messages completed since the last call."""
+        inboxes, self._inboxes = self._inboxes, [[] for _ in range(self.n)]
+        self._decoded.clear()
+        return inboxes
+
+
+def build_network(mission: Mission, world: TrueWorld, rng: np.random.Generator) -> tuple[Medium, Transport]:
+    """The data network and the control transport a mission's simulation section asks for."""
+    from commsnav.core.mission.team import routing_spec
+
+    sim = mission.spec.simulation
+    n = len(mission.ids)
+    spec = routing_spec(mission)
+    flows = [(f.source, f.destination) for f in spec.flows]
+    if sim.medium.model == "ideal":
+        return IdealMedium(PacketNetwork(n, flows, DEFAULT_QUEUE_CAP, rng)), IdealTransport(n, rng)
+    config = MediumConfig.from_spec(sim.medium, world.channel.noise_dbm, sim.packet_rate)
+    if sim.control_is_ideal:
+        free = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, _nowhere)
+        return free, IdealTransport(n, rng)
+    carrier = MediumTransport(n, len(flows), team_tag(mission.digest), sim.medium.max_payload,
+                              sim.medium.max_age, rng)
+    shared = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, carrier.on_frame)
+    carrier.medium = shared
+    return shared, carrier
+
+
+def _nowhere(receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
+    raise AssertionError("no control frame travels on the medium when control is ideal")
