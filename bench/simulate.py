@@ -1,17 +1,22 @@
-"""Simulator benchmark: simulated seconds per wall-clock second, per system and team size.
+"""Simulator benchmark: simulated seconds per wall-clock second, new world against the old one.
 
-    .venv/bin/python bench/simulate.py [--duration 60] [--sizes 5 10 20]
+    .venv/bin/python bench/simulate.py [--duration 60] [--repeats 3] [--sizes 5 10 20]
 
 Runs on one core (one process). For levine-corner it runs each system for ``--duration``
-simulated seconds (or until the goal) on the same plan and prints the speed-up over real
-time; then the hybrid system on the open room of bench/plan.py with N robots in all.
-Target: hybrid with 5 robots at least 50x faster than real time. Every row is measured in
-the same process, one after the other, so the ratios compare like with like.
+simulated seconds (or until the goal) on the same plan, in the default world (the shared
+medium, control traffic on it, the trial's mismatch) and in the old one
+(``commsnav.core.mission.variants.old_world``: the ideal network, free control, no mismatch),
+``--repeats`` times interleaved, and prints the median speed-up over real time of each and
+their ratio. Targets: the new world costs at most 2x the old one, and hybrid on levine-corner
+stays at or above 40x real time. Then the hybrid system in both worlds on the open room of
+bench/plan.py with N robots in all. Every row is measured in the same process, the old and
+new runs alternating, so the ratios compare like with like on a loaded machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 import time
@@ -24,54 +29,64 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from plan import open_mission  # noqa: E402
 
 from commsnav.core.control.configs import WaypointSchedule  # noqa: E402
+from commsnav.core.mission import Mission  # noqa: E402
 from commsnav.core.mission.loader import load_mission  # noqa: E402
+from commsnav.core.mission.variants import old_world  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
 from commsnav.core.sim.runner import run_to_end, simulate  # noqa: E402
 from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
 
 
-def speed(
-    mission_ref: str | Path, system: str, duration: float, plan_seed: int = 0
-) -> tuple[float, float, float]:
-    """(simulated seconds, wall seconds, speed-up) of one run."""
-    mission = load_mission(mission_ref)
-    plan = plan_mission(mission, seed=plan_seed)
-    wp = WaypointSchedule.from_plan(plan)
+def speed(mission: Mission, wp: WaypointSchedule, system: str, duration: float) -> float:
+    """Simulated seconds per wall second of one run."""
     team = make_team(system, mission, wp)  # type: ignore[arg-type]
     gen = simulate(mission, team, np.random.default_rng(0), duration)
     t0 = time.perf_counter()
     simulated = run_to_end(gen).duration
-    wall = time.perf_counter() - t0
-    return simulated, wall, simulated / wall
+    return simulated / (time.perf_counter() - t0)
+
+
+def compare(mission: Mission, wp: WaypointSchedule, system: str, duration: float, repeats: int
+            ) -> tuple[float, float]:
+    """Median speed-ups (old world, new world), runs alternating."""
+    old, new = old_world(mission), mission
+    xs_old, xs_new = [], []
+    for _ in range(repeats):
+        xs_old.append(speed(old, wp, system, duration))
+        xs_new.append(speed(new, wp, system, duration))
+    return statistics.median(xs_old), statistics.median(xs_new)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 20])
     args = parser.parse_args()
 
-    print(f"## levine-corner, {args.duration:.0f} simulated s at most, one core")
-    print(f"{'system':<12} {'simulated s':>12} {'wall s':>8} {'x real time':>12}")
-    base = None
+    corner = load_mission("levine-corner")
+    wp = WaypointSchedule.from_plan(plan_mission(corner, seed=0))
+    print(f"## levine-corner, {args.duration:.0f} simulated s at most, one core, median of {args.repeats}")
+    print(f"{'system':<12} {'old x real':>11} {'new x real':>11} {'cost new/old':>13}")
+    hybrid = (0.0, 0.0)
     for system in SYSTEMS:
-        sim_s, wall, x = speed("levine-corner", system, args.duration)
-        base = x if system == "hybrid" else base
-        print(f"{system:<12} {sim_s:>12.1f} {wall:>8.2f} {x:>12.1f}")
-    assert base is not None
-    print(f"target: hybrid >= 50x real time: {'OK' if base >= 50 else 'MISSED'} ({base:.1f}x)")
+        x_old, x_new = compare(corner, wp, system, args.duration, args.repeats)
+        hybrid = (x_old, x_new) if system == "hybrid" else hybrid
+        print(f"{system:<12} {x_old:>11.1f} {x_new:>11.1f} {x_old / x_new:>13.2f}")
+    x_old, x_new = hybrid
+    ok_cost, ok_speed = x_old / x_new <= 2.0, x_new >= 40.0
+    print(f"target: new world costs <= 2x the old: {'OK' if ok_cost else 'MISSED'} ({x_old / x_new:.2f}x); "
+          f"hybrid >= 40x real time: {'OK' if ok_speed else 'MISSED'} ({x_new:.1f}x; on a loaded machine "
+          f"read it with the old world's {x_old:.1f}x, ~50x unloaded)")
 
     print(f"\n## hybrid on an open 40 m x 12 m room, N robots in all ({args.duration:.0f} s)")
-    print(f"{'N':>3} {'x real time':>12} {'vs N=5':>8}")
-    first = None
+    print(f"{'N':>3} {'old x real':>11} {'new x real':>11} {'cost new/old':>13}")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
-            path = open_mission(Path(tmp), n - 1)  # n - 1 mobile robots + the access point
-            _, _, x = speed(path, "hybrid", args.duration)
-            first = x if first is None else first
-            print(f"{n:>3} {x:>12.1f} {x / first:>8.2f}")
+            room = load_mission(open_mission(Path(tmp), n - 1))  # n - 1 mobile robots + the access point
+            room_wp = WaypointSchedule.from_plan(plan_mission(room, seed=0))
+            x_old, x_new = compare(room, room_wp, "hybrid", args.duration, args.repeats)
+            print(f"{n:>3} {x_old:>11.1f} {x_new:>11.1f} {x_old / x_new:>13.2f}")
 
 
 if __name__ == "__main__":

@@ -25,13 +25,14 @@ def print_summary(table: dict[str, dict[str, Any]]) -> None:
     """A rich table, one row per system."""
     out = Table(title="summary per system (mean ± sd over trials)", title_justify="left")
     for col in ("system", "goal", "t goal (s)", "mean rate", "min rate",
-                "worst", "below a_min (s)", "above", "coll."):
+                "worst", "below a_min (s)", "above", "coll.", "control tx"):
         out.add_column(col, justify="right" if col != "system" else "left")
     for system, row in table.items():
         out.add_row(
             system, f"{row['goal_reached']}/{row['trials']}", _fmt(row["time_to_goal"], 1),
             _fmt(row["mean_rate"]), _fmt(row["min_rate"]), _fmt((row["worst_rate"], 0.0)).split("±")[0],
             _fmt(row["time_below"], 1), _fmt(row["fraction_above"]), str(row["collisions"]),
+            _fmt(row.get("control_share", (float("nan"), 0.0))),
         )
     console.print(out)
     for system, row in table.items():

@@ -78,13 +78,13 @@ def saturate_wheels(
     """
     left, right = np.asarray(target[0], dtype=np.float64), np.asarray(target[1], dtype=np.float64)
     peak = np.maximum(np.abs(left), np.abs(right))
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         scale = np.where(peak > max_speed, max_speed / peak, 1.0)
     left, right = left * scale, right * scale
     dl, dr = left - previous[0], right - previous[1]
     step = np.maximum(np.abs(dl), np.abs(dr))
     room = max_accel * dt
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         scale = np.where(step > room, room / step, 1.0)
     out_l, out_r = previous[0] + dl * scale, previous[1] + dr * scale
     if np.ndim(out_l) == 0:

@@ -37,10 +37,21 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "fraction_above": _mean_sd([f["fraction_above"] for f in flows]),
             "collisions": sum(int(o["collisions"]) for o in done),
             "a_min": sorted({f["a_min"] for f in flows}),
+            "control_share": _mean_sd([s for s in (_control_share(r) for r in runs) if s is not None]),
         }
         if any("below_near" in o for o in done):
             table[system]["below_near"] = _below_near(done)
     return table
+
+
+def _control_share(meta: dict[str, Any]) -> float | None:
+    """Share of a trial's transmissions that carried control frames (None without a medium)."""
+    counters = meta.get("medium", {}).get("counters")
+    if not counters:
+        return None
+    control = sum(c["control_slots"] for c in counters.values())
+    total = control + sum(c["data_slots"] for c in counters.values())
+    return control / total if total else None
 
 
 def _below_near(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

@@ -15,9 +15,13 @@ from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
+from commsnav.core.sim.medium import MediumCounters
 from commsnav.core.sim.runner import Tick, run_to_end, simulate
 from commsnav.core.sim.systems import SystemName, make_team
+from commsnav.core.sim.truth import TrueWorld
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
+
+MEDIUM_COLUMNS = MediumCounters.NAMES  # cumulative per robot, after the flows' columns
 
 ROWS_PER_WRITE = 10  # ticks buffered between appends (1 s of simulated time at 10 Hz)
 
@@ -41,7 +45,10 @@ def trial_seed(seed: int, trial: int) -> np.random.Generator:
 
 
 def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[list[Any]]:
-    """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`)."""
+    """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`).
+
+    The medium's counters follow the flows' columns.
+    """
     rows = []
     for i, rid in enumerate(ids):
         row: list[Any] = [
@@ -51,6 +58,7 @@ def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[
         ]
         for k in range(tick.rates.shape[0]):
             row += [round(float(tick.rates[k]), 5), round(float(tick.margins[i, k]), 5)]
+        row += [int(getattr(tick.medium, name)[i]) for name in MEDIUM_COLUMNS]
         rows.append(row)
     return rows
 
@@ -88,15 +96,22 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "task_robot": ids[task.robots[0]],
         "window": mission.spec.simulation.window,
     }
-    log = RunLog(Path(job.directory), labels, meta)
+    rng = trial_seed(job.seed, job.trial)
+    world = TrueWorld.create(mission, rng)  # drawn first: every system of the trial meets it
+    sim = mission.spec.simulation
+    meta["world"] = world.record()
+    meta["medium"] = {**sim.medium.model_dump(), "ideal_control": sim.control_is_ideal,
+                      "packet_rate": sim.packet_rate}
+    meta["kinematics"] = sim.kinematics.model_dump()
+    meta["localisation"] = sim.localisation.model_dump()
+    log = RunLog(Path(job.directory), labels, meta, MEDIUM_COLUMNS)
     team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
     recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
     try:
-        result = run_to_end(simulate(mission, team, trial_seed(job.seed, job.trial), job.duration),
-                            recorder.on_tick)
+        result = run_to_end(simulate(mission, team, rng, job.duration, world=world), recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
@@ -109,6 +124,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         final = {} if last is None else {
             "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
         }
+        if last is not None:
+            log.meta["medium"]["counters"] = last.medium.per_robot(ids)
         log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final)
     return log.meta
 

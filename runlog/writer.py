@@ -24,12 +24,12 @@ ROUTE_COLUMNS = ("t", "flow", "source", "target", "alpha")
 ROUTE_THRESHOLD = 0.01  # routing shares below this are not logged
 
 
-def columns(flow_labels: Sequence[str]) -> list[str]:
-    """CSV columns: the base ones, then per flow its delivered rate and believed margin."""
+def columns(flow_labels: Sequence[str], extra: Sequence[str] = ()) -> list[str]:
+    """CSV columns: the base ones, per flow its delivered rate and believed margin, then ``extra``."""
     cols = list(BASE_COLUMNS)
     for label in flow_labels:
         cols += [f"rate_{label}", f"margin_{label}"]
-    return cols
+    return cols + list(extra)
 
 
 def versions() -> dict[str, str]:
@@ -46,18 +46,21 @@ def versions() -> dict[str, str]:
 class RunLog:
     """One run's directory: ``log.csv`` and ``run.json``.
 
+    ``extra_columns`` follow the flows' columns (the simulator's medium counters).
+
     Rows are appended and flushed (and fsynced every ``sync_every`` writes) as they come, so
     nothing written is lost when the process dies.
     """
 
-    def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any]) -> None:
+    def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any],
+                 extra_columns: Sequence[str] = ()) -> None:
         self.directory = directory
         directory.mkdir(parents=True, exist_ok=True)
         self.csv_path = directory / "log.csv"
         self.routes_path = directory / "routes.csv"
         self.json_path = directory / "run.json"
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
-        self._cols = columns(flow_labels)
+        self._cols = columns(flow_labels, extra_columns)
         self._file: TextIO = self.csv_path.open("a", newline="")
         self._writer = csv.writer(self._file)
         if self.csv_path.stat().st_size == 0:

@@ -11,6 +11,7 @@ import sys
 from pydantic import BaseModel
 
 from commsnav.core.mission import spec as mission_spec
+from commsnav.core.mission import world_spec
 from helpers import ROOT
 
 # which commsnav packages each layer may import (docs/architecture.md, "Import rules")
@@ -79,9 +80,10 @@ def test_the_robot_controller_loads_no_solver_no_planner_no_simulator():
 
 def test_every_mission_field_is_read_by_core():
     """A field that is validated and published in the schema but read by nothing is a lie."""
-    models = [c for _, c in inspect.getmembers(mission_spec, inspect.isclass)
-              if issubclass(c, BaseModel) and c.__module__ == mission_spec.__name__]
-    skip = {ROOT / "core" / "mission" / name for name in ("spec.py", "checks.py", "schema_errors.py")}
+    models = [c for module in (mission_spec, world_spec) for _, c in inspect.getmembers(module, inspect.isclass)
+              if issubclass(c, BaseModel) and c.__module__ == module.__name__]
+    skip = {ROOT / "core" / "mission" / name
+            for name in ("spec.py", "world_spec.py", "checks.py", "schema_errors.py")}
     sources = [p.read_text(encoding="utf-8") for p in (ROOT / "core").rglob("*.py") if p not in skip]
     unread = []
     for model in models:

@@ -1,5 +1,6 @@
-"""How the simulated robots move and where they think they are (``simulation.kinematics``,
-``simulation.localisation``).
+"""How the simulated robots move and where they believe they are.
+
+The mission's ``simulation.kinematics`` and ``simulation.localisation`` sections:
 
 * :class:`PointBodies`: the paper's single integrators, ``x' = u`` with the speed saturated.
 * :class:`DriveBodies`: the Scarab's differential drive. The commanded point velocity goes

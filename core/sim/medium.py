@@ -45,7 +45,7 @@ import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.mission.world_spec import MediumSpec
-from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, route, route_tree
+from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_hops, route
 from commsnav.core.sim.network import SHARE_TOL
 from commsnav.core.sim.truth import LinkState
 
@@ -171,6 +171,7 @@ class SharedMedium:
         self._deferred, self._collisions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         self._links: LinkState | None = None
         self._routes: IntArray | None = None
+        self._sensing = False
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -217,23 +218,28 @@ class SharedMedium:
     def set_links(self, links: LinkState) -> None:
         """The true links until the next call (the world redraws them every round)."""
         self._links, self._routes = links, None
+        cs = self.config.carrier_sense
+        # can any radio ever sense the others (even all of them at once)? if not, skip CSMA
+        self._sensing = cs is not None and bool(links.snr.sum(axis=0).max() >= cs)
 
-    def send_control(self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float) -> None:
+    def send_control(
+        self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float
+    ) -> None:
         """Queue a control message's frames at its origin (``destination`` None: a broadcast)."""
         if destination is None:
             for payload in payloads:
                 self.control.push(origin, ControlFrame(origin, BROADCAST, payload, now))
             return
-        path = route(self._route_tree(), origin, destination)
+        path = route(self._next_hops(), origin, destination)
         if path is None:
             self.control.dropped[origin] += len(payloads)  # no route: the radio gives up at once
             return
         for payload in payloads:
             self.control.push(origin, ControlFrame(origin, destination, payload, now, path))
 
-    def _route_tree(self) -> IntArray:
+    def _next_hops(self) -> IntArray:
         if self._routes is None:
-            self._routes = route_tree(self._need_links().mean)
+            self._routes = next_hops(self._need_links().mean)
         return self._routes
 
     def _need_links(self) -> LinkState:
@@ -283,17 +289,18 @@ class SharedMedium:
         offsets = rng.random((slots, n))
         draws = rng.random((slots, n, n))
         nodes = np.arange(n)
+        busy = choice < n * k
+        targets = np.where(busy, choice // k, 0)
+        flows = choice % k
+        busy &= (targets != nodes) & alive
         for s in range(slots):
-            c = choice[s]
-            busy = c < n * k
-            j, f = np.where(busy, c // k, 0), c % k
-            holds = self._is_source[nodes, f] | (self._queue[nodes, f] > 0)
+            j, f = targets[s], flows[s]
             ctrl = self.control.pending & alive
-            data = busy & holds & alive & ~ctrl & (j != nodes)
+            data = busy[s] & ~ctrl & (self._is_source[nodes, f] | (self._queue[nodes, f] > 0))
             want = ctrl | data
             if want.any():
-                self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, now + s * self.config.slot_time,
-                           out)
+                t = now + s * self.config.slot_time
+                self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, t, out)
         self._slots += slots
         return out
 
@@ -301,8 +308,8 @@ class SharedMedium:
         """Which contenders transmit: in start order, those that sense no earlier transmitter."""
         threshold = self.config.carrier_sense
         idx = np.flatnonzero(want)
-        if threshold is None or idx.size < 2 or snr[np.ix_(idx, idx)].sum(axis=0).max() < threshold:
-            return want.copy()
+        if threshold is None or not self._sensing or idx.size < 2:
+            return want
         order = idx[np.argsort(offsets[idx])].tolist()
         tx = np.zeros(self.n, dtype=np.bool_)
         on_air: list[int] = []
@@ -321,26 +328,23 @@ class SharedMedium:
         self._deferred += want & ~tx
         rows = np.flatnonzero(tx)
         sig = snr[rows]  # (m, n): each transmitter's SNR at every radio
-        total = sig.sum(axis=0)
-        strongest = rows[np.argmax(sig, axis=0)]
-        listening = alive & ~tx
-        interference = np.maximum(total[None, :] - sig, 0.0)
-        p = np.clip(self._rate(sig / (1.0 + interference)) + links.fading[rows], 0.0, 1.0)
         u = draw[rows]
-        ok = listening[None, :] & (strongest[None, :] == rows[:, None]) & (u < p)
-        alone = u < links.success[rows]
-        # who each transmission is for: its unicast receiver, or every other radio (a broadcast)
+        alone = u < links.success[rows]  # what each radio would decode were the sender alone
+        if rows.size == 1:
+            ok = alone & alive & ~tx
+        else:
+            total = sig.sum(axis=0)
+            p = self._rate(sig / (1.0 + (total - sig))) + links.fading[rows]
+            ok = (u < p) & (alive & ~tx) & (rows[np.argmax(sig, axis=0)] == rows[:, None])
         is_ctrl = ctrl[rows]
-        target = np.where(is_ctrl, BROADCAST, j[rows])
-        for r, i in enumerate(rows.tolist()):
-            if is_ctrl[r]:
-                target[r] = self.control.head(i).receiver
-        intended = np.zeros_like(ok)
-        uni = target >= 0
-        intended[np.flatnonzero(uni), target[uni]] = True
-        intended[~uni] = True
-        intended[~uni, rows[~uni]] = False
-        self._collisions += (intended & alone & ~ok & alive[None, :]).sum(axis=0)
+        target = j[rows]
+        for r in np.flatnonzero(is_ctrl).tolist():
+            target[r] = self.control.head(int(rows[r])).receiver
+        # receptions lost to the others: a unicast counts at its receiver, a broadcast everywhere
+        lost = alone & ~ok & alive
+        uni = target != BROADCAST
+        lost[uni] &= np.arange(self.n)[None, :] == target[uni, None]
+        self._collisions += lost.sum(axis=0)
         self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
         self._control(rows[is_ctrl], ok[is_ctrl], now)
 

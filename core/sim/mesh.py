@@ -25,7 +25,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import shortest_path
 
 from commsnav.core.arrays import FloatArray, IntArray
 
@@ -119,27 +118,36 @@ class ControlQueues:
         return sum(len(q) for q in self._queues)
 
 
-def route_tree(mean: FloatArray) -> IntArray:
-    """Predecessors (N, N) of the least-ETX paths between every pair of robots (-9999: none).
+def next_hops(mean: FloatArray) -> IntArray:
+    """The first hop (N, N) of the least-ETX path from every robot to every other (-1: none).
+
+    Floyd-Warshall with next-hop tracking, vectorised over pairs (N is a team, not a city).
 
     Args:
         mean: (N, N) true mean success probability of every ordered link.
     """
     p = np.asarray(mean, dtype=np.float64)
-    both = p * p.T
+    n = p.shape[0]
     usable = (p >= MIN_ROUTE_SUCCESS) & (p.T >= MIN_ROUTE_SUCCESS)
-    cost = np.where(usable, 1.0 / np.maximum(both, 1e-12), 0.0)  # 0: no edge (dense csgraph input)
-    _, pred = shortest_path(cost, method="D", directed=True, return_predecessors=True)
-    return np.asarray(pred, dtype=np.int64)
+    np.fill_diagonal(usable, False)
+    cost = np.where(usable, 1.0 / np.maximum(p * p.T, 1e-12), np.inf)
+    np.fill_diagonal(cost, 0.0)
+    hop = np.where(usable, np.arange(n)[None, :], -1)
+    for m in range(n):
+        through = cost[:, m, None] + cost[None, m, :]
+        better = through < cost
+        cost = np.where(better, through, cost)
+        hop = np.where(better, hop[:, m, None], hop)
+    return np.asarray(hop, dtype=np.int64)
 
 
-def route(pred: IntArray, origin: int, destination: int) -> tuple[int, ...] | None:
+def route(hops: IntArray, origin: int, destination: int) -> tuple[int, ...] | None:
     """The receivers in order from ``origin`` to ``destination`` (None when unreachable)."""
-    hops = [destination]
-    node = destination
-    while node != origin:
-        node = int(pred[origin, node])
-        if node < 0:
+    path: list[int] = []
+    node = origin
+    while node != destination:
+        node = int(hops[node, destination])
+        if node < 0 or len(path) >= hops.shape[0]:
             return None
-        hops.append(node)
-    return tuple(reversed(hops[:-1]))
+        path.append(node)
+    return tuple(path)

@@ -120,7 +120,9 @@ class CentralizedTeam:
                     self.known[m.body.robot] = m.body.position
             self.known[self.hub] = positions[self.hub]
         if self.ideal or alive[self.hub]:
-            self.coordinator, issued = central.coordinator_step(self.plan, self.coordinator, self.known, self.delta)
+            self.coordinator, issued = central.coordinator_step(
+                self.plan, self.coordinator, self.known, self.delta
+            )
             for cmd in issued:
                 if self.ideal or cmd.robot == self.hub:
                     commands[cmd.robot].append(cmd)  # the hub's own command needs no radio

@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
-from commsnav.core.control.codec import CodecError, Reassembler, chunk_body, decode_body, encode_body, team_tag
+from commsnav.core.control import codec
 from commsnav.core.control.messages import ControlBody, Outgoing, Received
 from commsnav.core.mission import Mission
 from commsnav.core.sim.medium import MediumConfig, MediumCounters, SharedMedium
@@ -117,7 +117,8 @@ class IdealTransport:
 
     def send(self, outbox: Sequence[Outgoing], now: float) -> None:
         """Keep the messages for the next round."""
-        self._pending.extend(Received(m.sender, self._seq.take(m.sender), m.destination, m.body) for m in outbox)
+        for m in outbox:
+            self._pending.append(Received(m.sender, self._seq.take(m.sender), m.destination, m.body))
 
     def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
         """Deliver last round's messages: broadcasts with the link's success probability."""
@@ -147,7 +148,7 @@ class MediumTransport:
         self.n, self.k, self.team, self.max_payload = n, k, team, max_payload
         self.medium: SharedMedium | None = None
         self._seq = _Sequences(n, rng)
-        self._reassemblers = [Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
+        self._reassemblers = [codec.Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
         self._inboxes: list[list[Received]] = [[] for _ in range(n)]
         self._decoded: dict[tuple[int, int], ControlBody | None] = {}
         self.undecodable = 0
@@ -157,7 +158,8 @@ class MediumTransport:
         assert self.medium is not None
         for msg in outbox:
             seq = self._seq.take(msg.sender)
-            chunks = chunk_body(encode_body(msg.body), msg.sender, seq, self.team, self.max_payload)
+            body = codec.encode_body(msg.body)
+            chunks = codec.chunk_body(body, msg.sender, seq, self.team, self.max_payload)
             self.medium.send_control(msg.sender, msg.destination, chunks, now)
 
     def on_frame(self, receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
@@ -169,8 +171,8 @@ class MediumTransport:
         key = (sender, seq)
         if key not in self._decoded:
             try:
-                self._decoded[key] = decode_body(sender, body, self.n, self.k)
-            except CodecError:
+                self._decoded[key] = codec.decode_body(sender, body, self.n, self.k)
+            except codec.CodecError:
                 self._decoded[key] = None
         decoded = self._decoded[key]
         if decoded is None:
@@ -199,9 +201,10 @@ def build_network(mission: Mission, world: TrueWorld, rng: np.random.Generator) 
     if sim.control_is_ideal:
         free = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, _nowhere)
         return free, IdealTransport(n, rng)
-    carrier = MediumTransport(n, len(flows), team_tag(mission.digest), sim.medium.max_payload,
+    carrier = MediumTransport(n, len(flows), codec.team_tag(mission.digest), sim.medium.max_payload,
                               sim.medium.max_age, rng)
-    shared = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, carrier.on_frame)
+    rate = world.channel.mean_at_sinr
+    shared = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, rate, carrier.on_frame)
     carrier.medium = shared
     return shared, carrier
 

@@ -45,10 +45,8 @@ class WorldDraw:
     def extra_loss_db(self, distance: FloatArray, walls_crossed: FloatArray) -> FloatArray:
         """Extra path loss of links (dB) of the given lengths (m) and wall counts."""
         d = np.maximum(distance, _MIN_DISTANCE)
-        return np.asarray(
-            -self.l0_offset_db + 10.0 * self.exponent_offset * np.log10(d) + self.wall_offset_db * walls_crossed,
-            dtype=np.float64,
-        )
+        loss = -self.l0_offset_db + 10.0 * self.exponent_offset * np.log10(d)
+        return np.asarray(loss + self.wall_offset_db * walls_crossed, dtype=np.float64)
 
 
 def draw_mismatch(mission: Mission, rng: np.random.Generator) -> WorldDraw:

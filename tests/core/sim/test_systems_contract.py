@@ -114,4 +114,5 @@ def test_every_message_names_a_real_sender_and_destination(tee, system):
     ideal_coordinator = system == "centralized" and mission.spec.simulation.control_is_ideal
     assert bool(sent) != ideal_coordinator, "every system talks, but an ideal coordinator needs no radio"
     for m in sent:
-        assert 0 <= m.sender < n and (m.destination is None or (0 <= m.destination < n and m.destination != m.sender))
+        assert 0 <= m.sender < n
+        assert m.destination is None or (0 <= m.destination < n and m.destination != m.sender)
