@@ -80,7 +80,8 @@ def test_the_robot_controller_loads_no_solver_no_planner_no_simulator():
 
 def test_every_mission_field_is_read_by_core():
     """A field that is validated and published in the schema but read by nothing is a lie."""
-    models = [c for module in (mission_spec, world_spec) for _, c in inspect.getmembers(module, inspect.isclass)
+    models = [c for module in (mission_spec, world_spec)
+              for _, c in inspect.getmembers(module, inspect.isclass)
               if issubclass(c, BaseModel) and c.__module__ == module.__name__]
     skip = {ROOT / "core" / "mission" / name
             for name in ("spec.py", "world_spec.py", "checks.py", "schema_errors.py")}

@@ -144,3 +144,44 @@ def test_bad_shapes_are_refused():
         decode_message(0, body[:-1])
     with pytest.raises(CodecError):
         chunk_body(body, 0, 0, 0, max_payload=CHUNK_HEADER.size)
+
+
+# -- the centralized system's coordination bodies -------------------------------------------------
+
+from commsnav.core.control.codec import decode_body, encode_body  # noqa: E402
+from commsnav.core.control.messages import CoordinatorCommand, PositionReport  # noqa: E402
+
+
+@given(st.integers(0, 255), st.floats(0.0, 1e6, allow_nan=False), F32, F32)
+def test_position_report_round_trip(robot, t, x, y):
+    report = PositionReport(robot, t, np.array([x, y]))
+    body = encode_body(report)
+    assert len(body) == 19
+    back = decode_body(robot, body)
+    assert isinstance(back, PositionReport) and back.robot == robot and back.t == t
+    np.testing.assert_array_equal(back.position, [x, y])
+
+
+@given(st.integers(1, 20), st.integers(1, 4), st.integers(0, 0xFFFF), st.data())
+def test_coordinator_command_round_trip(n, k, waypoint, data):
+    alpha = np.array(data.draw(st.lists(F32, min_size=n * k, max_size=n * k))).reshape(n, k)
+    target, previous = (np.array(data.draw(st.lists(F32, min_size=2, max_size=2))) for _ in range(2))
+    cmd = CoordinatorCommand(data.draw(st.integers(0, n - 1)), waypoint, target, previous, alpha)
+    body = encode_body(cmd)
+    assert len(body) == 23 + 4 * n * k
+    back = decode_body(0, body, n, k)
+    assert isinstance(back, CoordinatorCommand) and (back.robot, back.waypoint) == (cmd.robot, waypoint)
+    for a, b in ((back.target, target), (back.previous, previous), (back.alpha, alpha)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_neighbour_messages_keep_their_format_and_bad_bodies_are_refused():
+    msg = NeighbourMessage(2, 12.5, np.array([1.0, 2.0]), np.array([0.25]), np.full((5, 1), 0.125))
+    assert encode_body(msg) == encode_message(msg) and same(decode_body(2, encode_body(msg)), msg)
+    cmd = encode_body(CoordinatorCommand(1, 2, np.zeros(2), np.zeros(2), np.zeros((5, 1))))
+    report = encode_body(PositionReport(1, 0.0, np.zeros(2)))
+    for bad in (cmd[:-1], cmd + b"\0", bytes([0, 9]) + cmd[2:], report[:-2]):
+        with pytest.raises(CodecError):
+            decode_body(0, bad, 5, 1)
+    with pytest.raises(CodecError):
+        decode_body(0, cmd, 4, 1)  # another team's shape

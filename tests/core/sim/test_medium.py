@@ -1,0 +1,198 @@
+"""The shared medium on known layouts, and its invariants (core/sim/medium.py).
+
+Links come from the M1 channel (L0 = -43 dBm, n = 2.52, N0 = -70 dBm, no walls, no fading), so
+every layout is a physical one: a 5 m link succeeds with probability ~1, and carrier sensing
+reaches as far as the CCA threshold says.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from medium_links import CH, SLOT, config, dbm_at, links
+
+from commsnav.core.sim.medium import SharedMedium
+from commsnav.core.sim.mesh import BROADCAST, next_hops, route
+
+
+def medium(x, flows, cfg, seed=0, deliver=None, cap=200):
+    m = SharedMedium(len(x), flows, cap, cfg, np.random.default_rng(seed), CH.mean_at_sinr,
+                     deliver or (lambda *a: None))
+    m.set_links(links(x))
+    return m
+
+
+def shares(n, k, given):
+    alpha = np.zeros((n, n, k))
+    for (i, j, f), a in given.items():
+        alpha[i, j, f] = a
+    return alpha
+
+
+def run(m, alpha, slots=20_000, per_call=3):
+    alive = np.ones(m.n, dtype=bool)
+    total = np.zeros(m.k, dtype=np.int64)
+    for s in range(0, slots, per_call):
+        total += m.advance(alpha, alive, min(per_call, slots - s), s * SLOT)
+    return total / slots
+
+
+def test_two_senders_in_carrier_sense_range_each_get_half_the_slots():
+    x = [[0, 0], [2, 0], [0, 1], [2, 1]]  # 0 -> 1 and 2 -> 3, the senders 1 m apart
+    m = medium(x, [(0, 1), (2, 3)], config(cs_dbm=dbm_at(3.0)))
+    rate = run(m, shares(4, 2, {(0, 1, 0): 1.0, (2, 3, 1): 1.0}))
+    np.testing.assert_allclose(rate, [0.5, 0.5], atol=0.02)
+    deferred = m.counters().deferred
+    assert deferred[[1, 3]].sum() == 0 and deferred[[0, 2]] == pytest.approx([10_000, 10_000], rel=0.05)
+    assert m.counters().collisions.sum() == 0  # with no vulnerable window they never overlap
+
+
+def test_the_vulnerable_window_lets_close_starts_collide():
+    x = [[0, 0], [2, 0.5], [0, 1]]  # 0 and 2 both send to 1, from the same distance
+    flows = [(0, 1), (2, 1)]
+    alpha = shares(3, 2, {(0, 1, 0): 1.0, (2, 1, 1): 1.0})
+    strict = medium(x, flows, config(cs_dbm=dbm_at(3.0)))
+    loose = medium(x, flows, config(cs_dbm=dbm_at(3.0), vulnerable=0.05))
+    got_strict, got_loose = run(strict, alpha).sum(), run(loose, alpha).sum()
+    assert strict.counters().collisions.sum() == 0 and got_strict == pytest.approx(1.0, abs=0.01)
+    # ~10 % of the slots (2v - v^2) see both on the air: the receiver decodes at most one, the
+    # stronger (capture), at an SINR of 0 dB (erf(1) = 0.84): each such slot loses ~1.16 frames
+    # that would have been decoded alone and delivers ~0.84 instead of 1
+    lost = loose.counters().collisions[1] / 20_000
+    assert 0.08 < lost < 0.16 and 0.96 < got_loose < 0.995
+
+
+@pytest.mark.parametrize("cs", [None, dbm_at(20.0)], ids=["no carrier sense", "sensing all"])
+def test_a_relay_delivers_at_most_half_of_a_single_hop(cs):
+    x = [[0, 0], [5, 0], [10, 0]]
+    single = run(medium(x, [(0, 1)], config(cs)), shares(3, 1, {(0, 1, 0): 1.0}))[0]
+    chain_medium = medium(x, [(0, 2)], config(cs))
+    chain = run(chain_medium, shares(3, 1, {(0, 1, 0): 1.0, (1, 2, 0): 1.0}))[0]
+    assert single > 0.99
+    assert chain <= 0.5 * single + 0.015  # half-duplex: the relay cannot receive while it sends
+    assert chain > 0.45  # and the medium does not lose more than that here
+    if cs is None:  # the source talks while the relay sends: the relay misses those packets
+        assert chain_medium.counters().collisions[1] > 0.4 * 20_000
+
+
+def test_old_ideal_network_lets_the_same_chain_carry_everything():
+    from commsnav.core.sim.network import PacketNetwork
+
+    net = PacketNetwork(3, [(0, 2)], 200, np.random.default_rng(0))
+    p = links([[0, 0], [5, 0], [10, 0]]).success
+    alpha = shares(3, 1, {(0, 1, 0): 1.0, (1, 2, 0): 1.0})
+    got = sum(int(net.advance(alpha, p, np.ones(3, bool), 3)[0]) for _ in range(2000))
+    assert got / 6000 > 0.95  # the generosity the shared medium removes
+
+
+def test_hidden_terminals_lose_packets_exposed_terminals_only_wait():
+    cs = dbm_at(8.0)  # carrier sense reaches 8 m
+    # hidden: A (0) and C (13) both send to B (6); they cannot hear each other
+    hidden = medium([[0, 0], [6, 0], [13, 0]], [(0, 1), (2, 1)], config(cs))
+    got_hidden = run(hidden, shares(3, 2, {(0, 1, 0): 0.5, (2, 1, 1): 0.5}))
+    # exposed: B (6) sends to A (0) and C (10) to D (16); B and C hear each other
+    exposed = medium([[0, 0], [6, 0], [10, 0], [16, 0]], [(1, 0), (2, 3)], config(cs))
+    got_exposed = run(exposed, shares(4, 2, {(1, 0, 0): 0.5, (2, 3, 1): 0.5}))
+    h, e = hidden.counters(), exposed.counters()
+    assert h.collisions[1] > 0.2 * 20_000 and h.deferred.sum() == 0
+    assert got_hidden.sum() < 0.8  # offered 1.0 over links that deliver ~0.99 alone
+    assert e.collisions.sum() == 0 and e.deferred[[1, 2]].min() > 0.1 * 20_000
+    np.testing.assert_allclose(got_exposed, [0.375, 0.375], atol=0.02)  # 0.5 - 0.5 * 0.5 / 2 each
+
+
+@st.composite
+def scenarios(draw):
+    n = draw(st.integers(2, 6))
+    k = draw(st.integers(1, 3))
+    flows = []
+    for _ in range(k):
+        s = draw(st.integers(0, n - 1))
+        d = draw(st.integers(0, n - 2))
+        flows.append((s, d if d < s else d + 1))
+    cs = draw(st.sampled_from([None, -44.0, -70.0, -90.0]))
+    retries = draw(st.integers(0, 3))
+    cap = draw(st.integers(1, 5))
+    seed = draw(st.integers(0, 2**32 - 1))
+    calls = draw(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 2**32 - 1)), min_size=1, max_size=20))
+    return n, flows, cs, retries, cap, seed, calls
+
+
+@settings(max_examples=60, deadline=None)
+@given(scenarios())
+def test_conservation_under_any_alpha(scenario):
+    n, flows, cs, retries, cap, seed, calls = scenario
+    k = len(flows)
+    r0 = np.random.default_rng(seed)
+    x = r0.uniform(0, 25, size=(n, 2))
+    m = medium(x, flows, config(cs, vulnerable=0.02, retries=retries), seed=seed, cap=cap)
+    total = np.zeros(k, dtype=np.int64)
+    for slots, sub in calls:
+        r = np.random.default_rng(sub)
+        m.set_links(links(x + r.normal(0, 1, size=(n, 2)), fading=r.normal(0, 0.1, size=(n, n))))
+        alpha = r.uniform(0, 1, (n, n, k)) * (r.uniform(size=(n, n, k)) < 0.5)
+        busy = r.uniform(0.2, 1.0, n)
+        alpha *= (busy / np.maximum(alpha.reshape(n, -1).sum(1), 1e-12))[:, None, None]
+        alive = r.uniform(size=n) < 0.85
+        if r.uniform() < 0.5:  # control traffic shares the slots
+            src = int(r.integers(n))
+            dst = None if r.uniform() < 0.5 else int((src + 1 + r.integers(n - 1)) % n)
+            m.send_control(src, dst, [b"x" * 20] * int(r.integers(1, 3)), 0.0)
+        total += m.advance(alpha, alive, slots, 0.0)
+        q = m.queues
+        assert np.all(q <= cap) and np.all(q >= 0)
+        assert np.array_equal(m.generated, m.delivered + q.sum(0) + m.dropped.sum(0) + m.lost.sum(0))
+    assert np.array_equal(total, m.delivered)
+    assert m.slots == sum(s for s, _ in calls)
+
+
+def test_control_frames_go_before_data_and_broadcasts_reach_every_decoder():
+    heard = []
+    m = medium([[0, 0], [3, 0], [0, 3]], [(0, 1)], config(),
+               deliver=lambda rx, payload, broadcast, t: heard.append((rx, payload, broadcast)))
+    m.send_control(0, None, [b"a", b"b"], 0.0)
+    alpha = shares(3, 1, {(0, 1, 0): 1.0})
+    m.advance(alpha, np.ones(3, bool), 2, 0.0)
+    assert m.counters().control_slots[0] == 2 and m.counters().data_slots[0] == 0
+    assert sorted(heard) == [(1, b"a", True), (1, b"b", True), (2, b"a", True), (2, b"b", True)]
+
+
+def test_unicast_control_is_forwarded_hop_by_hop_along_the_least_etx_route():
+    heard = []
+    x = [[0, 0], [9, 0], [18, 0], [27, 0]]  # 9 m hops: 27 m direct is hopeless
+    m = medium(x, [(3, 0)], config(), deliver=lambda rx, payload, b, t: heard.append((rx, t, b)))
+    assert route(next_hops(links(x).mean), 3, 0) == (2, 1, 0)
+    m.send_control(3, 0, [b"report"], 0.0)
+    for s in range(20):
+        m.advance(np.zeros((4, 4, 1)), np.ones(4, bool), 1, s * SLOT)
+    assert [h[0] for h in heard] == [0] and not heard[0][2]
+    assert heard[0][1] >= 2 * SLOT  # at least three slots: three hops
+    sent = m.counters().control_slots
+    assert sent[0] == 0 and (sent[1:] >= 1).all()
+
+
+def test_control_frames_age_out_and_a_full_queue_drops_its_oldest():
+    m = medium([[0, 0], [3, 0]], [(0, 1)], config(queue=2))
+    m.send_control(0, None, [b"1", b"2", b"3"], 0.0)
+    assert m.counters().control_dropped[0] == 1 and len(m.control) == 2
+    m.advance(np.zeros((2, 2, 1)), np.ones(2, bool), 0, 5.0)  # 5 s later: both too old
+    assert m.counters().control_dropped[0] == 3 and len(m.control) == 0
+
+
+def test_a_frame_without_a_route_is_dropped_at_once():
+    m = medium([[0, 0], [3, 0], [200, 0]], [(0, 1)], config())
+    m.send_control(0, 2, [b"lost"], 0.0)
+    assert m.counters().control_dropped[0] == 1 and len(m.control) == 0
+
+
+def test_a_unicast_to_a_silent_radio_gives_up_after_its_retries():
+    m = medium([[0, 0], [3, 0]], [(0, 1)], config(retries=2))
+    m.send_control(0, 1, [b"hello"], 0.0)
+    alive = np.array([True, False])  # the receiver fails: nobody acknowledges
+    for s in range(5):
+        m.advance(np.zeros((2, 2, 1)), alive, 1, s * SLOT)
+    c = m.counters()
+    assert c.control_slots[0] == 3 and c.control_dropped[0] == 1  # one try and two retries
+    assert m.control.head if len(m.control) == 0 else False
+    assert m.control.pending.tolist() == [False, False] and BROADCAST == -1

@@ -1,0 +1,37 @@
+"""Physical test links for the shared medium: the M1 channel, L0 = -43 dBm, no walls."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from commsnav.core.channel import FinkChannel, pair_distances
+from commsnav.core.sim.medium import MediumConfig
+from commsnav.core.sim.truth import LinkState
+
+CH = FinkChannel(l0_dbm=-43.0)
+SLOT = 0.02
+
+
+def links(x, fading=None):
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    d = pair_distances(x[None])[0]
+    w = np.zeros_like(d)
+    mean, _ = CH.rate_of(d, w)
+    snr = 10 ** (CH.snr_db(d, w) / 10)
+    np.fill_diagonal(mean, 0)
+    np.fill_diagonal(snr, 0)
+    fade = np.zeros((n, n)) if fading is None else fading
+    success = np.clip(mean + fade, 0, 1)
+    np.fill_diagonal(success, 0)
+    return LinkState(mean, fade, success, snr)
+
+
+def dbm_at(distance):
+    """Received power of the test channel at a distance, dBm (a CCA threshold that reaches it)."""
+    return float(CH.l0_dbm - 10 * CH.path_loss_exponent * np.log10(distance))
+
+
+def config(cs_dbm=None, vulnerable=0.0, retries=3, queue=16):
+    cs = None if cs_dbm is None else 10 ** ((cs_dbm - CH.noise_dbm) / 10)
+    return MediumConfig(cs, vulnerable, retries, queue, 1.0, SLOT)
