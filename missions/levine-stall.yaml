@@ -2,11 +2,11 @@
 # reaches the middle of the lower hallway. Otherwise the same: drive the sensing robot from the lower-left start area around the corner
 # into the east corridor while it streams video to the access point (a_min 0.5).
 #
-# Channel choice (field notes sections 1 and 8): with the thesis L0 = -53 dBm and 6 dB per wall,
-# three support robots cannot carry 0.5 around such a corner (best robust rate ~0.13). We model
-# a radio 10 dB stronger (L0 = -43 dBm), as a higher-power XBee would give, with the saturating
-# variance (a d / (b + d))^2 and confidence 0.8: feasible, but only with relays that hug the
-# inner corner, so the task is hard but possible.
+# Channel: the radio's strength L0 is fixed by the rule of docs/missions.md (the smallest L0 on a
+# 1 dB grid from -53 dBm whose seed-0 plan has a robust slack of at least twice the planning
+# margin at its weakest waypoint): -47 dBm (slack 0.105 there). The building (n = 2.52, 6 dB per
+# wall), the receiver (-70 dBm) and the saturating variance (a d / (b + d))^2 stay; before the
+# shared medium the mission had L0 = -43 dBm.
 name: levine-stall
 description: As levine-corner, with a 120 s motor stall of a support robot mid-hallway.
 map: ../maps/levine-grw.yaml
@@ -23,7 +23,7 @@ task:
     - {robot: sensing, at: goal, tolerance: 0.5}
 channel:
   model: fink
-  l0_dbm: -43.0
+  l0_dbm: -47.0
   path_loss_exponent: 2.52
   noise_dbm: -70.0
   variance: saturating

@@ -39,6 +39,13 @@ def with_world(mission: Mission, *, world: WorldSpec | str | None = None, **simu
     return Mission(type(spec).model_validate(data), mission.map, mission.source, mission.digest)
 
 
+def with_channel(mission: Mission, **fields: Any) -> Mission:
+    """The mission with some fields of its ``channel`` section replaced (e.g. ``l0_dbm``)."""
+    data = mission.spec.model_dump()
+    data["channel"] = {**data["channel"], **fields}
+    return Mission(type(mission.spec).model_validate(data), mission.map, mission.source, mission.digest)
+
+
 def old_world(mission: Mission) -> Mission:
     """The mission in the simulator's world before the shared medium (see the module docstring)."""
     return with_world(mission, world="none", medium="ideal")

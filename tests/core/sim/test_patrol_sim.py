@@ -14,7 +14,7 @@ from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
-from helpers import ROOT, old_world
+from helpers import ROOT, old_simulator
 
 
 @pytest.fixture(scope="module")
@@ -25,9 +25,9 @@ def two_laps(tmp_path_factory):
     data["simulation"]["duration"] = 600.0
     path = tmp_path_factory.mktemp("patrol") / "two-laps.yaml"
     path.write_text(yaml.safe_dump(data))
-    mission = load_mission(path)
+    mission = old_simulator(load_mission(path))
     plan = plan_mission(mission, seed=0)
-    return old_world(mission), WaypointSchedule.from_plan(plan)
+    return mission, WaypointSchedule.from_plan(plan)
 
 
 def test_hybrid_completes_a_two_lap_patrol(two_laps):

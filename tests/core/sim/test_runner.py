@@ -1,8 +1,8 @@
 """The simulator end to end: determinism, the hybrid on the corner mission, events.
 
-The measured behaviour of the systems is checked in the world before issue 10 (``old_world``:
-the ideal network, free control, no mismatch), which stays selectable; the new world's own
-tests are in test_world.py.
+The measured behaviour of the systems is checked in the simulator as it was before issue 10
+(``old_simulator``: the ideal network, free control, no mismatch, the missions' old radio),
+which stays selectable; the new world's own tests are in test_world.py.
 """
 
 from __future__ import annotations
@@ -17,12 +17,19 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
-from helpers import ROOT, old_world
+from helpers import ROOT, old_simulator
 
 
 @pytest.fixture(scope="module")
 def corner():
     mission = load_mission("levine-corner")
+    plan = plan_mission(mission, seed=0)
+    return mission, WaypointSchedule.from_plan(plan)
+
+
+@pytest.fixture(scope="module")
+def old_corner():
+    mission = old_simulator(load_mission("levine-corner"))
     plan = plan_mission(mission, seed=0)
     return mission, WaypointSchedule.from_plan(plan)
 
@@ -48,9 +55,8 @@ def test_same_seed_same_run(corner):
     assert any(not np.array_equal(x.rates, y.rates) for x, y in zip(a, c, strict=True))
 
 
-def test_hybrid_reaches_the_goal_keeping_the_rate(corner):
-    mission, wp = corner
-    mission = old_world(mission)
+def test_hybrid_reaches_the_goal_keeping_the_rate(old_corner):
+    mission, wp = old_corner
     ticks, out = run(mission, wp, "hybrid", seed=0)
     goal = np.array(mission.map.locations["goal"])
     # measured: goal at ~80 s, rate above a_min 98-99 % of the time, mean rate ~0.75
@@ -66,18 +72,16 @@ def test_hybrid_reaches_the_goal_keeping_the_rate(corner):
     assert flow_statistics(t, r, 0.5, mission.spec.simulation.window, flow.flow) == flow
 
 
-def test_distributed_gets_stuck_before_the_corner(corner):
+def test_distributed_gets_stuck_before_the_corner(old_corner):
     """The paper's claim for the purely distributed system: a local minimum in a complex map."""
-    mission, wp = corner
-    mission = old_world(mission)
+    mission, wp = old_corner
     ticks, out = run(mission, wp, "distributed", seed=0, duration=150)
     assert not out.task_done
     assert ticks[-1].positions[4, 1] < 2.5  # never turned into the east corridor
 
 
-def test_centralized_executes_the_plan(corner):
-    mission, wp = corner
-    mission = old_world(mission)
+def test_centralized_executes_the_plan(old_corner):
+    mission, wp = old_corner
     ticks, out = run(mission, wp, "centralized", seed=0)
     assert out.task_done and out.collisions == 0
     waypoints = [int(tk.waypoint[0]) for tk in ticks]
@@ -86,10 +90,10 @@ def test_centralized_executes_the_plan(corner):
 
 
 def test_stall_freezes_exactly_that_robot_for_its_duration():
-    mission = load_mission("levine-stall")
+    mission = old_simulator(load_mission("levine-stall"))
     plan = plan_mission(mission, seed=0)
     wp = WaypointSchedule.from_plan(plan)
-    ticks, out = run(old_world(mission), wp, "hybrid", seed=0, linger=400.0)
+    ticks, out = run(mission, wp, "hybrid", seed=0, linger=400.0)
     stalled = np.array([tk.stalled for tk in ticks])
     t = np.array([tk.t for tk in ticks])
     assert stalled[:, [0, 1, 3, 4]].sum() == 0
