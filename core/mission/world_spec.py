@@ -79,6 +79,14 @@ class MediumSpec(_Strict):
     max_payload: int = Field(
         default=100, ge=16, le=255, description="Bytes per radio frame (the codec's chunks), 16..255."
     )
+    bitrate: float = Field(
+        default=250_000.0, ge=1_000.0, le=10_000_000.0,
+        description="Bits per second on the air, [1e3, 1e7] (IEEE 802.15.4 at 2.4 GHz: 250 kb/s).",
+    )
+    frame_overhead: int = Field(
+        default=23, ge=0, le=127,
+        description="Bytes on the air around a payload, 0..127 (802.15.4: preamble, header, FCS).",
+    )
     max_age: float = Field(
         default=1.0, gt=0.0, le=60.0,
         description="Control frames older than this are discarded, s in (0, 60].",

@@ -9,24 +9,30 @@ slot (docs/channel.md, "The medium"):
    routing's time shares, and tries to send a packet of flow k to j if it holds one (sources
    are backlogged); the rest of the slot it stays quiet. alpha is what a node *tries* to use;
    what it gets is decided below.
-2. **Carrier sensing** (CSMA, IEEE 802.15.4 CCA mode 1). The contenders start in a random
-   order (uniform start offsets within the slot); a contender defers (counted in
-   ``deferred``) when the energy of the radios already on the air, started at least the
-   vulnerable time before it, reaches the CCA threshold ``carrier_sense_dbm``. Two starts
-   closer than the vulnerable time (CCA plus receive-to-transmit turnaround) do not see each
-   other.
-3. **Reception** (SINR with capture). A radio that transmits receives nothing (half-duplex).
-   A listening radio locks onto the strongest frame on the air; it decodes it with
-   probability ``clip(mean_at_sinr(S / (1 + I)) + fading, 0, 1)``, where S is that link's SNR
-   and I the sum of the other transmitters' SNRs at the receiver. With nobody else on the air
-   this is exactly the link's success probability without interference.
-4. **Outcomes.** Data is unicast and acknowledged: a success moves the packet on exactly as
+2. **Time on the air.** Every contender starts at a random offset within the slot. A data
+   exchange (frame, acknowledgement, the radios' turnaround: the per-hop time the slot
+   stands for) holds the channel from its start to the end of the slot; a control frame only
+   for its airtime, ``(frame_overhead + bytes) * 8 / bitrate`` seconds (a 50-byte neighbour
+   message: 2.3 ms of the 20 ms slot), placed so that it ends within the slot.
+3. **Carrier sensing** (CSMA, IEEE 802.15.4 CCA mode 1). In start order, a contender defers
+   (counted in ``deferred``) when the energy of the radios on the air at its start, started
+   at least the vulnerable time before it, reaches the CCA threshold ``carrier_sense_dbm``.
+   Two starts closer than the vulnerable time (CCA plus receive-to-transmit turnaround) do
+   not see each other.
+4. **Reception** (SINR with capture). A radio on the air while a frame arrives misses it
+   (half-duplex). A listening radio locks onto the strongest of the frames that overlap in
+   time; it decodes it with probability ``clip(mean_at_sinr(S / (1 + I)) + fading, 0, 1)``,
+   where S is that link's SNR and I the sum of the SNRs of the frames overlapping it at the
+   receiver. With nobody else on the air this is exactly the link's success probability
+   without interference.
+5. **Outcomes.** Data is unicast and acknowledged: a success moves the packet on exactly as
    in :mod:`.network`; a failed relay packet stays queued and is dropped after
    ``mac_retries`` retries (the source, backlogged, just tries again). Control frames follow
    :mod:`.mesh`.
 
-Conservation holds per flow at all times: ``generated = delivered + queued + dropped + lost``.
-A receptions lost to other transmissions (one the receiver would have decoded alone, with the
+A radio sends at most one frame per slot (its pipeline), so a control message costs its
+sender one slot per frame and the others the frame's airtime. Conservation holds per flow at
+all times: ``generated = delivered + queued + dropped + lost``. A reception lost to other transmissions (one the receiver would have decoded alone, with the
 same draw) counts as a collision at the receiver, half-duplex misses included.
 
 Implementation: the draws of a call are made at once; the slots are stepped in order (a
@@ -64,6 +70,8 @@ class MediumConfig:
         control_queue: control frames a radio holds.
         max_age: control frames older than this are discarded, s.
         slot_time: seconds per slot.
+        byte_time: seconds on the air per byte (8 / bitrate).
+        frame_overhead: bytes on the air around a frame's payload.
     """
 
     carrier_sense: float | None
@@ -72,13 +80,19 @@ class MediumConfig:
     control_queue: int
     max_age: float
     slot_time: float
+    byte_time: float = 8.0 / 250_000.0
+    frame_overhead: int = 23
+
+    def airtime(self, payload_bytes: int) -> float:
+        """A control frame's time on the air as a fraction of a slot (at most 1)."""
+        return min(1.0, (self.frame_overhead + payload_bytes) * self.byte_time / self.slot_time)
 
     @classmethod
     def from_spec(cls, spec: MediumSpec, noise_dbm: float, packet_rate: float) -> MediumConfig:
         """The constants of a mission's medium section."""
         cs = None if spec.carrier_sense_dbm is None else 10.0 ** ((spec.carrier_sense_dbm - noise_dbm) / 10.0)
         return cls(cs, spec.vulnerable_time * packet_rate, spec.mac_retries, spec.control_queue,
-                   spec.max_age, 1.0 / packet_rate)
+                   spec.max_age, 1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead)
 
 
 @dataclass(frozen=True)
@@ -223,19 +237,32 @@ class SharedMedium:
         self._sensing = cs is not None and bool(links.snr.sum(axis=0).max() >= cs)
 
     def send_control(
-        self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float
+        self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float,
+        release: float | None = None,
     ) -> None:
-        """Queue a control message's frames at its origin (``destination`` None: a broadcast)."""
+        """Queue a control message's frames at its origin (``destination`` None: a broadcast).
+
+        Args:
+            origin: the sending robot.
+            destination: the robot it is for, or None for a one-hop broadcast.
+            payloads: its frames (codec chunks).
+            now: when the message was produced (its age counts from here), s.
+            release: when the robot hands it to its radio (default ``now``), s.
+        """
+        frames: list[ControlFrame] = []
         if destination is None:
-            for payload in payloads:
-                self.control.push(origin, ControlFrame(origin, BROADCAST, payload, now))
-            return
-        path = route(self._next_hops(), origin, destination)
-        if path is None:
-            self.control.dropped[origin] += len(payloads)  # no route: the radio gives up at once
-            return
-        for payload in payloads:
-            self.control.push(origin, ControlFrame(origin, destination, payload, now, path))
+            frames = [ControlFrame(origin, BROADCAST, payload, now) for payload in payloads]
+        else:
+            path = route(self._next_hops(), origin, destination)
+            if path is None:
+                self.control.dropped[origin] += len(payloads)  # no route: the radio gives up at once
+                return
+            frames = [ControlFrame(origin, destination, payload, now, path) for payload in payloads]
+        for frame in frames:
+            if release is not None and release > now:
+                self.control.hold(origin, frame, release)
+            else:
+                self.control.push(origin, frame)
 
     def _next_hops(self) -> IntArray:
         if self._routes is None:
@@ -294,28 +321,48 @@ class SharedMedium:
         flows = choice % k
         busy &= (targets != nodes) & alive
         for s in range(slots):
+            t = now + s * self.config.slot_time
+            self.control.release(t)
             j, f = targets[s], flows[s]
             ctrl = self.control.pending & alive
             data = busy[s] & ~ctrl & (self._is_source[nodes, f] | (self._queue[nodes, f] > 0))
             want = ctrl | data
             if want.any():
-                t = now + s * self.config.slot_time
                 self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, t, out)
         self._slots += slots
         return out
 
-    def _carrier_sense(self, want: BoolArray, offsets: FloatArray, snr: FloatArray) -> BoolArray:
-        """Which contenders transmit: in start order, those that sense no earlier transmitter."""
+    def _airtime(
+        self, want: BoolArray, ctrl: BoolArray, offsets: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Start and end of every contender's time on the air, as fractions of the slot.
+
+        A data exchange (frame, acknowledgement, the radio's turnaround) holds the channel
+        from its start to the end of the slot; a control frame only for its airtime, placed
+        so that it ends within the slot.
+        """
+        start = offsets.copy()
+        end = np.ones(self.n)
+        for i in np.flatnonzero(want & ctrl).tolist():
+            length = self.config.airtime(len(self.control.head(i).payload))
+            start[i] = offsets[i] * (1.0 - length)
+            end[i] = start[i] + length
+        return start, end
+
+    def _carrier_sense(
+        self, want: BoolArray, start: FloatArray, end: FloatArray, snr: FloatArray
+    ) -> BoolArray:
+        """Which contenders transmit: in start order, those that sense nobody on the air."""
         threshold = self.config.carrier_sense
         idx = np.flatnonzero(want)
         if threshold is None or not self._sensing or idx.size < 2:
             return want
-        order = idx[np.argsort(offsets[idx])].tolist()
+        order = idx[np.argsort(start[idx])].tolist()
         tx = np.zeros(self.n, dtype=np.bool_)
         on_air: list[int] = []
         for i in order:
-            start = offsets[i] - self.config.vulnerable
-            energy = sum(snr[b, i] for b in on_air if offsets[b] < start)
+            heard = start[i] - self.config.vulnerable  # later starts are not seen yet
+            energy = sum(snr[b, i] for b in on_air if start[b] < heard and end[b] > start[i])
             if energy < threshold:
                 tx[i] = True
                 on_air.append(i)
@@ -324,7 +371,8 @@ class SharedMedium:
     def _slot(self, want: BoolArray, ctrl: BoolArray, j: IntArray, f: IntArray, offsets: FloatArray,
               draw: FloatArray, alive: BoolArray, links: LinkState, now: float, out: IntArray) -> None:
         snr = links.snr
-        tx = self._carrier_sense(want, offsets, snr)
+        start, end = self._airtime(want, ctrl, offsets)
+        tx = self._carrier_sense(want, start, end, snr)
         self._deferred += want & ~tx
         rows = np.flatnonzero(tx)
         sig = snr[rows]  # (m, n): each transmitter's SNR at every radio
@@ -333,9 +381,21 @@ class SharedMedium:
         if rows.size == 1:
             ok = alone & alive & ~tx
         else:
-            total = sig.sum(axis=0)
-            p = self._rate(sig / (1.0 + (total - sig))) + links.fading[rows]
-            ok = (u < p) & (alive & ~tx) & (rows[np.argmax(sig, axis=0)] == rows[:, None])
+            s0, e0 = start[rows], end[rows]
+            overlap = (s0[:, None] < e0[None, :]) & (s0[None, :] < e0[:, None])
+            np.fill_diagonal(overlap, False)
+            # a receiver that is on the air while a frame arrives misses it (half-duplex)
+            busy = np.zeros((rows.size, self.n), dtype=np.bool_)
+            busy[:, rows] = overlap
+            others = overlap.astype(np.float64) @ sig  # SNR of the frames overlapping each one
+            # a receiver locks onto the strongest of the overlapping frames (ties: the first)
+            rank = np.arange(rows.size)
+            earlier = np.where((overlap & (rank[None, :] < rank[:, None]))[:, :, None], sig[None], -1.0)
+            later = np.where((overlap & (rank[None, :] > rank[:, None]))[:, :, None], sig[None], -1.0)
+            strongest = (sig > earlier.max(axis=1)) & (sig >= later.max(axis=1))
+            p = self._rate(sig / (1.0 + others)) + links.fading[rows]
+            ok = (u < p) & alive[None, :] & ~busy & strongest
+            ok[:, rows] &= ~np.eye(rows.size, dtype=np.bool_)
         is_ctrl = ctrl[rows]
         target = j[rows]
         for r in np.flatnonzero(is_ctrl).tolist():

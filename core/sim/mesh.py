@@ -2,7 +2,9 @@
 
 A control message (a neighbour broadcast, a position report, a coordinator command) is cut
 by the codec into radio frames of at most ``max_payload`` bytes; each frame is one
-:class:`ControlFrame` and takes one slot of the medium per hop. Every radio keeps its frames
+:class:`ControlFrame` and takes one slot of the medium per hop. A robot hands a message to
+its radio when its own control loop produces it (:meth:`ControlQueues.hold` until then: the
+robots' loops are not synchronised). Every radio keeps its frames
 in one FIFO of ``capacity`` frames (a full queue drops its oldest frame) and sends them before
 any data; a frame older than ``max_age`` seconds is discarded (the receiver's reassembler
 would drop it).
@@ -21,6 +23,8 @@ would drop it).
 
 from __future__ import annotations
 
+import heapq
+import itertools
 from collections import deque
 from dataclasses import dataclass
 
@@ -73,6 +77,18 @@ class ControlQueues:
         self._queues: list[deque[ControlFrame]] = [deque() for _ in range(n)]
         self.pending = np.zeros(n, dtype=np.bool_)
         self.dropped = np.zeros(n, dtype=np.int64)
+        self._held: list[tuple[float, int, int, ControlFrame]] = []  # (release, order, node, frame)
+        self._order = itertools.count()
+
+    def hold(self, node: int, frame: ControlFrame, release: float) -> None:
+        """Keep a frame with its robot until ``release`` (when the robot hands it to its radio)."""
+        heapq.heappush(self._held, (release, next(self._order), node, frame))
+
+    def release(self, now: float) -> None:
+        """Hand every frame due by ``now`` to its radio."""
+        while self._held and self._held[0][0] <= now:
+            _, _, node, frame = heapq.heappop(self._held)
+            self.push(node, frame)
 
     def push(self, node: int, frame: ControlFrame) -> None:
         """Queue a frame at a radio (its oldest frame is dropped when the queue is full)."""
@@ -113,9 +129,14 @@ class ControlQueues:
         self.dropped[node] += len(self._queues[node])
         self._queues[node].clear()
         self.pending[node] = False
+        kept = [h for h in self._held if h[2] != node]
+        if len(kept) != len(self._held):
+            self.dropped[node] += len(self._held) - len(kept)
+            self._held = kept
+            heapq.heapify(self._held)
 
     def __len__(self) -> int:
-        return sum(len(q) for q in self._queues)
+        return sum(len(q) for q in self._queues) + len(self._held)
 
 
 def next_hops(mean: FloatArray) -> IntArray:

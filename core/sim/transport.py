@@ -144,8 +144,9 @@ class MediumTransport:
     """Control messages as frames on the shared medium (see the module docstring)."""
 
     def __init__(self, n: int, k: int, team: int, max_payload: int, max_age: float,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, round_time: float = 0.0) -> None:
         self.n, self.k, self.team, self.max_payload = n, k, team, max_payload
+        self.round_time, self._rng = round_time, rng
         self.medium: SharedMedium | None = None
         self._seq = _Sequences(n, rng)
         self._reassemblers = [codec.Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
@@ -154,13 +155,21 @@ class MediumTransport:
         self.undecodable = 0
 
     def send(self, outbox: Sequence[Outgoing], now: float) -> None:
-        """Encode, chunk and queue every message at its sender's radio."""
+        """Encode, chunk and queue every message at its sender's radio.
+
+        The robots' control loops are not synchronised: each message reaches its radio at a
+        uniformly random time within the round that produced it (``round_time``).
+        """
         assert self.medium is not None
-        for msg in outbox:
+        if not outbox:
+            return
+        delays = self._rng.uniform(0.0, self.round_time, size=len(outbox)) if self.round_time > 0 else None
+        for m, msg in enumerate(outbox):
             seq = self._seq.take(msg.sender)
             body = codec.encode_body(msg.body)
             chunks = codec.chunk_body(body, msg.sender, seq, self.team, self.max_payload)
-            self.medium.send_control(msg.sender, msg.destination, chunks, now)
+            release = now if delays is None else now + float(delays[m])
+            self.medium.send_control(msg.sender, msg.destination, chunks, now, release)
 
     def on_frame(self, receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
         """A frame reached a robot it is for (the medium's delivery callback)."""
@@ -201,8 +210,9 @@ def build_network(mission: Mission, world: TrueWorld, rng: np.random.Generator) 
     if sim.control_is_ideal:
         free = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, _nowhere)
         return free, IdealTransport(n, rng)
+    round_time = 1.0 / mission.spec.controller.rate_hz
     carrier = MediumTransport(n, len(flows), codec.team_tag(mission.digest), sim.medium.max_payload,
-                              sim.medium.max_age, rng)
+                              sim.medium.max_age, rng, round_time)
     rate = world.channel.mean_at_sinr
     shared = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, rate, carrier.on_frame)
     carrier.medium = shared

@@ -107,6 +107,8 @@ def test_empty_csv(run_cli, broken):
 def test_garbled_routes_csv_when_animating(run_cli, broken):
     routes = broken / "hybrid" / "trial-00" / "routes.csv"
     lines = routes.read_text().splitlines(keepends=True)
-    lines[3] = lines[3].replace("support", "nobody", 1)
+    fields = lines[3].split(",")
+    fields[2] = "nobody"  # t, flow, source, target, alpha
+    lines[3] = ",".join(fields)
     routes.write_text("".join(lines))
     _fails(run_cli, broken, "--animate", expect="routes.csv:4: column 'source': unknown robot")

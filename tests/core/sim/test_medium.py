@@ -196,3 +196,26 @@ def test_a_unicast_to_a_silent_radio_gives_up_after_its_retries():
     assert c.control_slots[0] == 3 and c.control_dropped[0] == 1  # one try and two retries
     assert m.control.head if len(m.control) == 0 else False
     assert m.control.pending.tolist() == [False, False] and BROADCAST == -1
+
+
+@pytest.mark.parametrize("payload", [20, 60, 100])
+def test_a_control_frame_holds_the_air_in_proportion_to_its_bytes(payload):
+    """Data backlogged at 0; 2 broadcasts one control frame every other slot; both hear each
+    other. A data exchange holds the channel to the end of the slot, a control frame only for
+    its airtime f. In a slot where 2 contends, the data is lost exactly when 0's start falls
+    inside 2's frame (0 defers; if 0 starts first, 2 defers and retries): probability f, so
+    the data loses f of a slot per slot in which the frame contends, in proportion to its bytes."""
+    cfg = config(cs_dbm=dbm_at(5.0))
+    m = medium([[0, 0], [2, 0], [1, 1]], [(0, 1)], cfg)
+    alpha = shares(3, 1, {(0, 1, 0): 1.0})
+    got = 0
+    for s in range(0, 20_000, 2):
+        m.send_control(2, None, [b"x" * payload], s * SLOT)
+        got += int(m.advance(alpha, np.ones(3, bool), 2, s * SLOT)[0])
+    c = m.counters()
+    air = cfg.airtime(payload)
+    contended = c.control_slots[2] + c.deferred[2]
+    assert c.control_slots[2] + c.control_dropped[2] + len(m.control) == 10_000
+    assert 20_000 - got == pytest.approx(air * contended, rel=0.1)
+    assert c.deferred[0] == pytest.approx(air * contended, rel=0.1)
+    assert air == pytest.approx((23 + payload) * 8 / 250_000 / SLOT)
