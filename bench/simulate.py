@@ -7,7 +7,8 @@ simulated seconds (or until the goal) on the same plan, in the default world (th
 medium, control traffic on it, the trial's mismatch) and in the old one
 (``commsnav.core.mission.variants.old_world``: the ideal network, free control, no mismatch),
 ``--repeats`` times interleaved, and prints the median speed-up over real time of each and
-their ratio. Targets: the new world costs at most 2x the old one, and hybrid on levine-corner
+their ratio (``--clock cpu`` divides by the process's CPU time instead of the wall clock,
+which a loaded machine disturbs less). Targets: the new world costs at most 2x the old one, and hybrid on levine-corner
 stays at or above 40x real time. Then the hybrid system in both worlds on the open room of
 bench/plan.py with N robots in all. Every row is measured in the same process, the old and
 new runs alternating, so the ratios compare like with like on a loaded machine.
@@ -37,23 +38,27 @@ from commsnav.core.sim.runner import run_to_end, simulate  # noqa: E402
 from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
 
 
-def speed(mission: Mission, wp: WaypointSchedule, system: str, duration: float) -> float:
-    """Simulated seconds per wall second of one run."""
+CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def speed(mission: Mission, wp: WaypointSchedule, system: str, duration: float, clock: str) -> float:
+    """Simulated seconds per second of the clock (wall, or this process's CPU time) of one run."""
     team = make_team(system, mission, wp)  # type: ignore[arg-type]
     gen = simulate(mission, team, np.random.default_rng(0), duration)
-    t0 = time.perf_counter()
+    now = CLOCK[clock]
+    t0 = now()
     simulated = run_to_end(gen).duration
-    return simulated / (time.perf_counter() - t0)
+    return simulated / (now() - t0)
 
 
-def compare(mission: Mission, wp: WaypointSchedule, system: str, duration: float, repeats: int
-            ) -> tuple[float, float]:
+def compare(mission: Mission, wp: WaypointSchedule, system: str, duration: float, repeats: int,
+            clock: str) -> tuple[float, float]:
     """Median speed-ups (old world, new world), runs alternating."""
     old, new = old_world(mission), mission
     xs_old, xs_new = [], []
     for _ in range(repeats):
-        xs_old.append(speed(old, wp, system, duration))
-        xs_new.append(speed(new, wp, system, duration))
+        xs_old.append(speed(old, wp, system, duration, clock))
+        xs_new.append(speed(new, wp, system, duration, clock))
     return statistics.median(xs_old), statistics.median(xs_new)
 
 
@@ -64,15 +69,19 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 20])
+    parser.add_argument("--clock", choices=sorted(CLOCK), default="wall",
+                        help="wall: simulated s per wall s; cpu: per s of this process's CPU time "
+                             "(steadier on a loaded machine)")
     args = parser.parse_args()
 
     corner = load_mission("levine-corner")
     wp = WaypointSchedule.from_plan(plan_mission(corner, seed=0))
-    print(f"## levine-corner, {args.duration:.0f} simulated s at most, one core, median of {args.repeats}")
+    print(f"## levine-corner, {args.duration:.0f} simulated s at most, one core, median of {args.repeats}, "
+          f"{args.clock} clock")
     print(f"{'system':<12} {'old x real':>11} {'new x real':>11} {'cost new/old':>13}")
     hybrid = (0.0, 0.0)
     for system in SYSTEMS:
-        x_old, x_new = compare(corner, wp, system, args.duration, args.repeats)
+        x_old, x_new = compare(corner, wp, system, args.duration, args.repeats, args.clock)
         hybrid = (x_old, x_new) if system == "hybrid" else hybrid
         print(f"{system:<12} {x_old:>11.1f} {x_new:>11.1f} {x_old / x_new:>13.2f}")
     x_old, x_new = hybrid
@@ -87,7 +96,7 @@ def main() -> None:
         for n in args.sizes:
             room = load_mission(open_mission(Path(tmp), n - 1))  # n - 1 mobile robots + the access point
             room_wp = WaypointSchedule.from_plan(plan_mission(room, seed=0))
-            x_old, x_new = compare(room, room_wp, "hybrid", args.duration, args.repeats)
+            x_old, x_new = compare(room, room_wp, "hybrid", args.duration, args.repeats, args.clock)
             print(f"{n:>3} {x_old:>11.1f} {x_new:>11.1f} {x_old / x_new:>13.2f}")
 
 

@@ -32,8 +32,9 @@ slot (docs/channel.md, "The medium"):
 
 A radio sends at most one frame per slot (its pipeline), so a control message costs its
 sender one slot per frame and the others the frame's airtime. Conservation holds per flow at
-all times: ``generated = delivered + queued + dropped + lost``. A reception lost to other transmissions (one the receiver would have decoded alone, with the
-same draw) counts as a collision at the receiver, half-duplex misses included.
+all times: ``generated = delivered + queued + dropped + lost``. A reception lost to other
+transmissions (one the receiver would have decoded alone, with the same draw) counts as a
+collision at the receiver, half-duplex misses included.
 
 Implementation: the draws of a call are made at once; the slots are stepped in order (a
 packet received in one slot can be sent on in the next), each slot vectorised over the radios
@@ -55,6 +56,7 @@ from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_
 from commsnav.core.sim.network import SHARE_TOL
 from commsnav.core.sim.truth import LinkState
 
+SCALAR_SENDERS = 4  # up to this many data senders in a slot are applied one by one
 Deliver = Callable[[int, bytes, bool, float], None]  # (receiver, frame payload, broadcast, time)
 RateAtSinr = Callable[[FloatArray], FloatArray]
 
@@ -186,6 +188,12 @@ class SharedMedium:
         self._links: LinkState | None = None
         self._routes: IntArray | None = None
         self._sensing = False
+        self._ones = np.ones(n)
+        self._nodes = np.arange(n)
+        self._masks: dict[int, BoolArray] = {}
+        self._none = np.zeros(n, dtype=np.bool_)
+        self._alpha: FloatArray | None = None
+        self._cum = np.zeros((n, n * k))
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -292,49 +300,56 @@ class SharedMedium:
             ValueError: on bad shapes or shares, or before :meth:`set_links`.
         """
         n, k = self.n, self.k
-        alpha = np.asarray(alpha, dtype=np.float64)
         alive = np.asarray(alive, dtype=np.bool_)
-        if alpha.shape != (n, n, k) or alive.shape != (n,) or slots < 0:
-            raise ValueError(f"expected alpha {(n, n, k)}, alive {(n,)}, slots >= 0; got "
-                             f"{alpha.shape}, {alive.shape}, {slots}")
-        shares = alpha.reshape(n, n * k)
-        if np.any(shares < 0.0) or np.any(shares.sum(axis=1) > 1.0 + SHARE_TOL):
-            raise ValueError("alpha must be >= 0 with every node's shares summing to at most 1")
+        if alpha is not self._alpha:  # the routing changes once a round: check and prepare it once
+            a = np.asarray(alpha, dtype=np.float64)
+            if a.shape != (n, n, k):
+                raise ValueError(f"expected alpha {(n, n, k)}, got {a.shape}")
+            shares = a.reshape(n, n * k)
+            if np.any(shares < 0.0) or np.any(shares.sum(axis=1) > 1.0 + SHARE_TOL):
+                raise ValueError("alpha must be >= 0 with every node's shares summing to at most 1")
+            self._alpha, self._cum = alpha, np.cumsum(shares, axis=1)
+        if alive.shape != (n,) or slots < 0:
+            raise ValueError(f"expected alive {(n,)} and slots >= 0; got {alive.shape}, {slots}")
         links = self._need_links()
-        for i in np.flatnonzero(~alive).tolist():
-            self._lost[i] += self._queue[i]
-            self._queue[i] = 0
-            self._attempts[i] = 0
-            self.control.clear(i)
+        if not alive.all():
+            for i in (~alive).nonzero()[0].tolist():
+                self._lost[i] += self._queue[i]
+                self._queue[i] = 0
+                self._attempts[i] = 0
+                self.control.clear(i)
         self.control.expire(now)
         out = np.zeros(k, dtype=np.int64)
         if slots == 0:
             return out
         rng = self._rng
-        cum = np.cumsum(shares, axis=1)
-        choice = (cum[None, :, :] <= rng.random((slots, n, 1))).sum(axis=2)  # (slots, n); n*k: idle
+        choice = (self._cum[None, :, :] <= rng.random((slots, n, 1))).sum(axis=2)  # (slots, n); n*k: idle
         offsets = rng.random((slots, n))
         draws = rng.random((slots, n, n))
-        nodes = np.arange(n)
+        nodes = self._nodes
         busy = choice < n * k
         targets = np.where(busy, choice // k, 0)
         flows = choice % k
         busy &= (targets != nodes) & alive
+        backlogged = busy & self._is_source[nodes, flows]  # sources always hold a packet
+        relaying = busy & ~backlogged  # a relay sends only what it holds
+        control, queue, slot_time = self.control, self._queue, self.config.slot_time
         for s in range(slots):
-            t = now + s * self.config.slot_time
-            self.control.release(t)
+            t = now + s * slot_time
+            control.release(t)
             j, f = targets[s], flows[s]
-            ctrl = self.control.pending & alive
-            data = busy[s] & ~ctrl & (self._is_source[nodes, f] | (self._queue[nodes, f] > 0))
-            want = ctrl | data
-            if want.any():
-                self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, t, out)
+            data = backlogged[s] | (relaying[s] & (queue[nodes, f] > 0))
+            if control.pending.any():
+                ctrl = control.pending & alive
+                want = ctrl | (data & ~ctrl)
+                if want.any():
+                    self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, t, out)
+            elif data.any():
+                self._slot(data, self._none, j, f, offsets[s], draws[s], alive, links, t, out)
         self._slots += slots
         return out
 
-    def _airtime(
-        self, want: BoolArray, ctrl: BoolArray, offsets: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
+    def _airtime(self, ctrl_want: BoolArray, offsets: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Start and end of every contender's time on the air, as fractions of the slot.
 
         A data exchange (frame, acknowledgement, the radio's turnaround) holds the channel
@@ -343,7 +358,7 @@ class SharedMedium:
         """
         start = offsets.copy()
         end = np.ones(self.n)
-        for i in np.flatnonzero(want & ctrl).tolist():
+        for i in ctrl_want.nonzero()[0].tolist():
             length = self.config.airtime(len(self.control.head(i).payload))
             start[i] = offsets[i] * (1.0 - length)
             end[i] = start[i] + length
@@ -354,8 +369,10 @@ class SharedMedium:
     ) -> BoolArray:
         """Which contenders transmit: in start order, those that sense nobody on the air."""
         threshold = self.config.carrier_sense
-        idx = np.flatnonzero(want)
-        if threshold is None or not self._sensing or idx.size < 2:
+        if threshold is None or not self._sensing:
+            return want
+        idx = want.nonzero()[0]
+        if idx.size < 2:
             return want
         order = idx[np.argsort(start[idx])].tolist()
         tx = np.zeros(self.n, dtype=np.bool_)
@@ -371,47 +388,74 @@ class SharedMedium:
     def _slot(self, want: BoolArray, ctrl: BoolArray, j: IntArray, f: IntArray, offsets: FloatArray,
               draw: FloatArray, alive: BoolArray, links: LinkState, now: float, out: IntArray) -> None:
         snr = links.snr
-        start, end = self._airtime(want, ctrl, offsets)
+        ctrl_want = want & ctrl if ctrl is not self._none else ctrl
+        has_ctrl = ctrl is not self._none and bool(ctrl_want.any())
+        start, end = self._airtime(ctrl_want, offsets) if has_ctrl else (offsets, self._ones)
         tx = self._carrier_sense(want, start, end, snr)
-        self._deferred += want & ~tx
-        rows = np.flatnonzero(tx)
-        sig = snr[rows]  # (m, n): each transmitter's SNR at every radio
+        if tx is not want:
+            self._deferred += want & ~tx
+        rows = tx.nonzero()[0]
         u = draw[rows]
         alone = u < links.success[rows]  # what each radio would decode were the sender alone
-        if rows.size == 1:
-            ok = alone & alive & ~tx
-        else:
-            s0, e0 = start[rows], end[rows]
-            overlap = (s0[:, None] < e0[None, :]) & (s0[None, :] < e0[:, None])
-            np.fill_diagonal(overlap, False)
-            # a receiver that is on the air while a frame arrives misses it (half-duplex)
-            busy = np.zeros((rows.size, self.n), dtype=np.bool_)
-            busy[:, rows] = overlap
-            others = overlap.astype(np.float64) @ sig  # SNR of the frames overlapping each one
-            # a receiver locks onto the strongest of the overlapping frames (ties: the first)
-            rank = np.arange(rows.size)
-            earlier = np.where((overlap & (rank[None, :] < rank[:, None]))[:, :, None], sig[None], -1.0)
-            later = np.where((overlap & (rank[None, :] > rank[:, None]))[:, :, None], sig[None], -1.0)
-            strongest = (sig > earlier.max(axis=1)) & (sig >= later.max(axis=1))
-            p = self._rate(sig / (1.0 + others)) + links.fading[rows]
-            ok = (u < p) & alive[None, :] & ~busy & strongest
-            ok[:, rows] &= ~np.eye(rows.size, dtype=np.bool_)
-        is_ctrl = ctrl[rows]
+        ok = alone & alive  # a sender's own column is 0 in success
+        if rows.size > 1:
+            ok &= self._interference(rows, start, end, snr[rows], u, links)
         target = j[rows]
-        for r in np.flatnonzero(is_ctrl).tolist():
-            target[r] = self.control.head(int(rows[r])).receiver
+        if has_ctrl:
+            is_ctrl = ctrl[rows]
+            target = target.copy()
+            for r in is_ctrl.nonzero()[0].tolist():
+                target[r] = self.control.head(int(rows[r])).receiver
         # receptions lost to the others: a unicast counts at its receiver, a broadcast everywhere
-        lost = alone & ~ok & alive
-        uni = target != BROADCAST
-        lost[uni] &= np.arange(self.n)[None, :] == target[uni, None]
-        self._collisions += lost.sum(axis=0)
-        self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
-        self._control(rows[is_ctrl], ok[is_ctrl], now)
+        lost = alone & ~ok
+        if lost.any():
+            uni = target != BROADCAST
+            lost[uni] &= self._nodes[None, :] == target[uni, None]
+            self._collisions += (lost & alive).sum(axis=0)
+        if has_ctrl:
+            self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
+            self._control(rows[is_ctrl], ok[is_ctrl], now)
+        else:
+            self._data(rows, j, f, ok, out)
+
+    def _interference(self, rows: IntArray, start: FloatArray, end: FloatArray, sig: FloatArray,
+                      u: FloatArray, links: LinkState) -> BoolArray:
+        """(m, N) which frames survive the others: half-duplex, capture, SINR."""
+        if rows.size == 2:  # the common case, written out
+            a, b = int(rows[0]), int(rows[1])
+            if not (start[a] < end[b] and start[b] < end[a]):
+                return np.ones(sig.shape, dtype=np.bool_)
+            p = self._rate(sig / (1.0 + sig[::-1])) + links.fading[rows]
+            ok = (u < p) & (sig > sig[::-1])  # the stronger is captured (equal ones: neither)
+            ok[0, b] = ok[1, a] = False  # both on the air: neither hears the other
+            return np.asarray(ok, dtype=np.bool_)
+        s0, e0 = start[rows], end[rows]
+        overlap = (s0[:, None] < e0[None, :]) & (s0[None, :] < e0[:, None]) & self._off_diagonal(rows.size)
+        if not overlap.any():
+            return np.ones(sig.shape, dtype=np.bool_)
+        listening = np.ones(sig.shape, dtype=np.bool_)
+        listening[:, rows] = ~overlap  # a radio on the air while a frame arrives misses it
+        others = overlap.astype(np.float64) @ sig  # SNR of the frames overlapping each one
+        # a receiver locks onto the strongest of the overlapping frames (equal ones: neither)
+        strongest = sig > np.where(overlap[:, :, None], sig[None, :, :], -1.0).max(axis=1)
+        p = self._rate(sig / (1.0 + others)) + links.fading[rows]
+        return np.asarray((u < p) & listening & strongest, dtype=np.bool_)
+
+    def _off_diagonal(self, m: int) -> BoolArray:
+        mask = self._masks.get(m)
+        if mask is None:
+            mask = self._masks[m] = ~np.eye(m, dtype=np.bool_)
+        return mask
 
     def _data(self, senders: IntArray, j: IntArray, f: IntArray, ok: BoolArray, out: IntArray) -> None:
         if senders.size == 0:
             return
         self._data_slots[senders] += 1
+        if senders.size <= SCALAR_SENDERS:  # a few packets: plain integers beat array calls
+            for r, i in enumerate(senders.tolist()):
+                ji = int(j[i])
+                self._data_one(i, ji, int(f[i]), bool(ok[r, ji]), out)
+            return
         dj, df = j[senders], f[senders]
         success = ok[np.arange(senders.size), dj]
         relay = ~self._is_source[senders, df]
@@ -439,6 +483,32 @@ class SharedMedium:
         self._dropped[rj[full], rf[full]] += 1
         self._queue[rj[~full], rf[~full]] += 1
 
+    def _data_one(self, i: int, j: int, f: int, success: bool, out: IntArray) -> None:
+        """The same as :meth:`_data` for a single sender, without the array machinery."""
+        relay = not self._is_source[i, f]
+        if not success:
+            if relay:
+                self._attempts[i, f] += 1
+                if self._attempts[i, f] > self.config.mac_retries:
+                    self._queue[i, f] -= 1
+                    self._dropped[i, f] += 1
+                    self._attempts[i, f] = 0
+            return
+        if relay:
+            self._queue[i, f] -= 1
+            self._attempts[i, f] = 0
+        else:
+            self._generated[f] += 1
+        if j == self._dests[f]:
+            self._delivered[f] += 1
+            out[f] += 1
+        elif j == self._sources[f]:
+            self._dropped[j, f] += 1
+        elif self._queue[j, f] >= self.queue_cap:
+            self._dropped[j, f] += 1
+        else:
+            self._queue[j, f] += 1
+
     def _control(self, senders: IntArray, ok: BoolArray, now: float) -> None:
         if senders.size == 0:
             return
@@ -447,7 +517,7 @@ class SharedMedium:
             frame = self.control.head(i)
             if frame.destination == BROADCAST:
                 self.control.pop(i)
-                for rx in np.flatnonzero(ok[r]).tolist():
+                for rx in ok[r].nonzero()[0].tolist():
                     self._deliver(rx, frame.payload, True, now)
                 continue
             hop = frame.receiver

@@ -86,7 +86,8 @@ class ControlQueues:
 
     def release(self, now: float) -> None:
         """Hand every frame due by ``now`` to its radio."""
-        while self._held and self._held[0][0] <= now:
+        held = self._held
+        while held and held[0][0] <= now:  # (cheap when nothing is held)
             _, _, node, frame = heapq.heappop(self._held)
             self.push(node, frame)
 
@@ -117,7 +118,7 @@ class ControlQueues:
 
     def expire(self, now: float) -> None:
         """Discard frames older than ``max_age`` at the head of every queue."""
-        for i in np.flatnonzero(self.pending).tolist():
+        for i in (self.pending).nonzero()[0].tolist():
             q = self._queues[i]
             while q and q[0].born < now - self.max_age:
                 q.popleft()

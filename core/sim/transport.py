@@ -172,11 +172,19 @@ class MediumTransport:
             self.medium.send_control(msg.sender, msg.destination, chunks, now, release)
 
     def on_frame(self, receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
-        """A frame reached a robot it is for (the medium's delivery callback)."""
-        done = self._reassemblers[receiver].push(payload, now)
-        if done is None:
-            return
-        sender, seq, body = done
+        """A frame reached a robot it is for (the medium's delivery callback).
+
+        A one-frame message is complete on arrival (and a frame reaches a robot at most once
+        in the simulator), so only messages of several frames go through the reassembler.
+        """
+        version, sender, team, seq, _, count = codec.CHUNK_HEADER.unpack_from(payload)
+        if count == 1 and version == codec.VERSION and team == self.team:
+            body = payload[codec.CHUNK_HEADER.size:]
+        else:
+            done = self._reassemblers[receiver].push(payload, now)
+            if done is None:
+                return
+            sender, seq, body = done
         key = (sender, seq)
         if key not in self._decoded:
             try:

@@ -50,7 +50,7 @@ def test_two_senders_in_carrier_sense_range_each_get_half_the_slots():
 
 
 def test_the_vulnerable_window_lets_close_starts_collide():
-    x = [[0, 0], [2, 0.5], [0, 1]]  # 0 and 2 both send to 1, from the same distance
+    x = [[0, 0], [2, 0.4], [0, 1]]  # 0 and 2 both send to 1, 0 a little closer
     flows = [(0, 1), (2, 1)]
     alpha = shares(3, 2, {(0, 1, 0): 1.0, (2, 1, 1): 1.0})
     strict = medium(x, flows, config(cs_dbm=dbm_at(3.0)))
@@ -58,8 +58,8 @@ def test_the_vulnerable_window_lets_close_starts_collide():
     got_strict, got_loose = run(strict, alpha).sum(), run(loose, alpha).sum()
     assert strict.counters().collisions.sum() == 0 and got_strict == pytest.approx(1.0, abs=0.01)
     # ~10 % of the slots (2v - v^2) see both on the air: the receiver decodes at most one, the
-    # stronger (capture), at an SINR of 0 dB (erf(1) = 0.84): each such slot loses ~1.16 frames
-    # that would have been decoded alone and delivers ~0.84 instead of 1
+    # stronger (capture), at an SINR near 0 dB (~0.85): each such slot loses ~1.15 frames that
+    # would have been decoded alone and delivers ~0.85 instead of 1
     lost = loose.counters().collisions[1] / 20_000
     assert 0.08 < lost < 0.16 and 0.96 < got_loose < 0.995
 
