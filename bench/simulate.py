@@ -8,10 +8,11 @@ medium, control traffic on it, the trial's mismatch) and in the old one
 (``commsnav.core.mission.variants.old_world``: the ideal network, free control, no mismatch),
 ``--repeats`` times interleaved, and prints the median speed-up over real time of each and
 their ratio (``--clock cpu`` divides by the process's CPU time instead of the wall clock,
-which a loaded machine disturbs less). Targets: the new world costs at most 2x the old one, and hybrid on levine-corner
-stays at or above 40x real time. Then the hybrid system in both worlds on the open room of
-bench/plan.py with N robots in all. Every row is measured in the same process, the old and
-new runs alternating, so the ratios compare like with like on a loaded machine.
+which a loaded machine disturbs less). Targets: the new world costs at most 2x the old one,
+and hybrid on levine-corner stays at or above 40x real time. Then the hybrid system in both
+worlds on the open room of bench/plan.py with N robots in all. Every row is measured in the
+same process, the old and new runs alternating, so the ratios compare like with like on a
+loaded machine.
 """
 
 from __future__ import annotations
@@ -36,7 +37,6 @@ from commsnav.core.mission.variants import old_world  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
 from commsnav.core.sim.runner import run_to_end, simulate  # noqa: E402
 from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
-
 
 CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
 
