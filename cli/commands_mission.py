@@ -167,9 +167,13 @@ def schema(
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Write to a file instead of stdout.")
     ] = None,
+    sweep: Annotated[bool, typer.Option("--sweep", help="The schema of sweep files instead.")] = False,
 ) -> None:
-    """Print the JSON Schema of mission files (for editors' validation and completion)."""
-    text = json.dumps(MissionSpec.model_json_schema(), indent=2)
+    """Print the JSON Schema of mission files, or with --sweep of sweep files (for editors)."""
+    from commsnav.core.sweep import SweepSpec
+
+    model = SweepSpec if sweep else MissionSpec
+    text = json.dumps(model.model_json_schema(), indent=2)
     if output is None:
         typer.echo(text)
     else:

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
@@ -64,39 +66,62 @@ def route_rows(tick: Tick, ids: tuple[str, ...], labels: tuple[str, ...]) -> lis
     ]
 
 
+class TrialLogSink(Protocol):
+    """Where a trial's rows go: a :class:`~commsnav.runlog.writer.RunLog`, or memory."""
+
+    meta: dict[str, Any]
+
+    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = ()) -> None:
+        """Take rows of log.csv and routes.csv."""
+
+    def finish(self, status: str, outcome: dict[str, Any] | None = None, **extra: Any) -> None:
+        """Record how the run ended."""
+
+
 def run_trial(job: TrialJob) -> dict[str, Any]:
-    """Run one trial, logging as it goes; returns run.json's content.
+    """Run one trial, logging as it goes into ``job.directory``; returns run.json's content.
 
     A KeyboardInterrupt ends the trial early: what was logged is kept, and run.json says
     ``status: interrupted``.
     """
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
+    log = RunLog(Path(job.directory), flow_labels(mission), trial_meta(mission, plan, job.system, job.trial,
+                                                                       job.seed))
+    return execute_trial(mission, plan, job.system, job.trial, job.seed, job.duration, log)
+
+
+def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int) -> dict[str, Any]:
+    """What run.json says about a trial before it runs."""
     labels = flow_labels(mission)
-    ids = mission.ids
-    roles = tuple(r.role for r in mission.spec.robots)
-    task = resolve_task(mission)
-    meta = {
+    return {
         "mission": mission.name, "mission_file": mission.source, "mission_digest": mission.digest,
-        "system": job.system,
-        "trial": job.trial, "seed": job.seed, "plan_digest": plan.mission.digest,
+        "system": system,
+        "trial": trial, "seed": seed, "plan_digest": plan.mission.digest,
         "flows": [
             {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min}
             for lab, f in zip(labels, mission.spec.flows, strict=True)
         ],
         "robots": [{"id": r.id, "role": r.role} for r in mission.spec.robots],
-        "task_robot": ids[task.robots[0]],
+        "task_robot": mission.ids[resolve_task(mission).robots[0]],
         "window": mission.spec.simulation.window,
     }
-    log = RunLog(Path(job.directory), labels, meta)
-    team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
+
+
+def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int,
+                  duration: float | None, log: TrialLogSink) -> dict[str, Any]:
+    """Simulate one trial into ``log`` (rows appended as it goes); returns run.json's content."""
+    labels = flow_labels(mission)
+    ids = mission.ids
+    roles = tuple(r.role for r in mission.spec.robots)
+    task = resolve_task(mission)
+    team = make_team(system, mission, WaypointSchedule.from_plan(plan))
     recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
     try:
-        result = run_to_end(simulate(mission, team, trial_seed(job.seed, job.trial), job.duration),
-                            recorder.on_tick)
+        result = run_to_end(simulate(mission, team, trial_seed(seed, trial), duration), recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
@@ -116,7 +141,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
 class _Recorder:
     """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks."""
 
-    def __init__(self, log: RunLog, ids: tuple[str, ...], roles: tuple[str, ...],
+    def __init__(self, log: TrialLogSink, ids: tuple[str, ...], roles: tuple[str, ...],
                  labels: tuple[str, ...], task_robot: int) -> None:
         self.log, self.ids, self.roles, self.labels = log, ids, roles, labels
         self.task_robot = task_robot

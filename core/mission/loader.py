@@ -1,11 +1,16 @@
 """The one place in core that reads files: missions and maps, in stages.
 
 1. find the file (a path, or the name of a bundled mission);
-2. parse YAML safely and validate it against the schema (unknown keys rejected, with a
-   "did you mean" suggestion);
-3. load the map the mission names (polygon YAML or ROS occupancy grid);
-4. semantic checks that need the whole mission and the map;
-5. freeze it all into a :class:`~commsnav.core.mission.Mission`.
+2. parse YAML safely;
+3. apply overrides by key path (:mod:`.overrides`; a sweep's parameters), if any;
+4. validate against the schema (unknown keys rejected, with a "did you mean" suggestion);
+5. load the map the mission names (polygon YAML or ROS occupancy grid);
+6. semantic checks that need the whole mission and the map;
+7. freeze it all into a :class:`~commsnav.core.mission.Mission`.
+
+The files come from the disk, or from the bytes a :class:`MissionFiles` carries
+(:func:`collect_mission` keeps them, :func:`load_mission_files` loads from them with no file
+system), so a mission can travel to a worker on another machine.
 
 Every problem is raised as :class:`~commsnav.core.errors.MissionError` naming the file, the
 key path and what was expected.
@@ -14,9 +19,14 @@ key path and what was expected.
 from __future__ import annotations
 
 import hashlib
+import io
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import yaml
@@ -26,42 +36,66 @@ from commsnav.core.errors import MissionError
 from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
 from commsnav.core.mission.checks import check_mission
 from commsnav.core.mission.model import Mission
+from commsnav.core.mission.overrides import OverrideError, apply_overrides, override_at
 from commsnav.core.mission.schema_errors import describe_validation_error, suggest
 from commsnav.core.mission.spec import MissionSpec
 
 BUNDLED_MISSIONS = "commsnav.missions"
+BUNDLED_SWEEPS = "sweeps"  # a folder of commsnav.missions
 
 
 def bundled_missions() -> list[str]:
     """Names of the missions shipped with commsnav."""
-    root = resources.files(BUNDLED_MISSIONS)
+    return _names(resources.files(BUNDLED_MISSIONS))
+
+
+def bundled_sweeps() -> list[str]:
+    """Names of the sweep files shipped with commsnav (``missions/sweeps/``)."""
+    return _names(resources.files(BUNDLED_MISSIONS).joinpath(BUNDLED_SWEEPS))
+
+
+def resolve_mission(name_or_path: str | Path, base: Path | None = None) -> Path:
+    """A mission path from a path or a bundled mission's name.
+
+    Args:
+        name_or_path: a file, or the name of a bundled mission.
+        base: a file that names the mission (a sweep file): a path is tried next to it first.
+    """
+    if base is not None and (base.parent / name_or_path).is_file():
+        return base.parent / name_or_path
+    return _resolve(Path(name_or_path), "mission", resources.files(BUNDLED_MISSIONS))
+
+
+def resolve_sweep(name_or_path: str | Path) -> Path:
+    """A sweep file's path from a path or a bundled sweep's name (e.g. ``corner-amin``)."""
+    return _resolve(Path(name_or_path), "sweep", resources.files(BUNDLED_MISSIONS).joinpath(BUNDLED_SWEEPS))
+
+
+def _names(root: Traversable) -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
 
 
-def resolve_mission(name_or_path: str | Path) -> Path:
-    """A mission path from a path or a bundled mission's name."""
-    path = Path(name_or_path)
+def _resolve(path: Path, kind: str, root: Traversable) -> Path:
+    """A file, or the bundled file of that name in ``root``."""
     if path.is_file():
         return path
+    names = _names(root)
     stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
-    if str(path) in (stem, stem + ".yaml") and stem in bundled_missions():
-        return Path(str(resources.files(BUNDLED_MISSIONS).joinpath(stem + ".yaml")))
-    hint = suggest(stem, bundled_missions())
+    if str(path) in (stem, stem + ".yaml") and stem in names:
+        return Path(str(root.joinpath(stem + ".yaml")))
+    hint = suggest(stem, names)
     raise MissionError(
-        path,
-        "",
-        f"no such file, and no bundled mission of that name{hint} (bundled: {', '.join(bundled_missions())})",
+        path, "", f"no such file, and no bundled {kind} of that name{hint} (bundled: {', '.join(names)})"
     )
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a YAML mapping with ``yaml.safe_load``."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise MissionError(path, "", "file not found") from None
-    except OSError as exc:
-        raise MissionError(path, "", f"cannot read: {exc.strerror}") from None
+    return parse_yaml(_read(_DISK, path, "file not found"), path)
+
+
+def parse_yaml(raw: bytes, path: Path) -> dict[str, Any]:
+    """Parse a file's bytes as a YAML mapping with ``yaml.safe_load`` (``path`` names it in errors)."""
     try:
         data = yaml.safe_load(raw.decode("utf-8"))
     except UnicodeDecodeError:
@@ -87,30 +121,86 @@ def validate(model: type[BaseModel], data: dict[str, Any], path: Path) -> Any:
         raise MissionError(path, key_path, detail) from None
 
 
-def load_mission(name_or_path: str | Path) -> Mission:
-    """Load, validate and check a mission file and its map."""
+def load_mission(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Mission:
+    """Load, validate and check a mission file and its map.
+
+    Args:
+        name_or_path: a mission file, or the name of a bundled mission.
+        overrides: key path -> value, set in the file's data before validation
+            (:mod:`.overrides`); a bad value is reported with its key path.
+    """
+    return _load(resolve_mission(name_or_path), _DISK, overrides or {})
+
+
+def collect_mission(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+) -> tuple[Mission, MissionFiles]:
+    """Load a mission like :func:`load_mission`, and keep the bytes of every file it read.
+
+    The :class:`MissionFiles` load the same mission anywhere with :func:`load_mission_files`,
+    with no file system: what a task sent to another machine carries.
+    """
+    recorder = _Recorder()
     path = resolve_mission(name_or_path)
-    data = read_yaml(path)
-    spec: MissionSpec = validate(MissionSpec, data, path)
-    map_path = (path.parent / spec.map).resolve()
-    if not map_path.is_file():
-        raise MissionError(path, "map", f"map file not found: {map_path}")
-    the_map, map_bytes = load_map(map_path)
-    check_mission(spec, the_map, path)
-    digest = hashlib.sha256(path.read_bytes() + map_bytes).hexdigest()
+    mission = _load(path, recorder, overrides or {})
+    return mission, MissionFiles(str(path), dict(recorder.contents), dict(recorder.links))
+
+
+def load_mission_files(files: MissionFiles, overrides: Mapping[str, Any] | None = None) -> Mission:
+    """Load a mission from the bytes :func:`collect_mission` kept; reads no file."""
+    return _load(Path(files.path), files, overrides or {})
+
+
+def _load(path: Path, source: _Source, overrides: Mapping[str, Any]) -> Mission:
+    """The stages: YAML, overrides, schema, map, checks, frozen Mission."""
+    raw = _read(source, path, "file not found")
+    data = parse_yaml(raw, path)
+    try:
+        spec: MissionSpec = _with_overrides(data, overrides, path)
+        map_path = source.locate(path, spec.map)
+        try:
+            map_raw = source.read(map_path)
+        except (FileNotFoundError, IsADirectoryError):
+            raise MissionError(path, "map", f"map file not found: {map_path}") from None
+        the_map, map_bytes = _load_map(map_path, map_raw, source)
+        check_mission(spec, the_map, path)
+    except MissionError as exc:
+        raise _blame(exc, overrides) from None
+    given = json.dumps(overrides, sort_keys=True, default=str).encode() if overrides else b""
+    digest = hashlib.sha256(raw + given + map_bytes).hexdigest()
     return Mission(spec=spec, map=the_map, source=str(path), digest=digest)
+
+
+def _with_overrides(data: dict[str, Any], overrides: Mapping[str, Any], path: Path) -> MissionSpec:
+    try:
+        data = apply_overrides(data, overrides)
+    except OverrideError as exc:
+        raise MissionError(path, exc.key_path, exc.detail) from None
+    spec: MissionSpec = validate(MissionSpec, data, path)
+    return spec
+
+
+def _blame(exc: MissionError, overrides: Mapping[str, Any]) -> MissionError:
+    """The error, saying which override set the value at fault (if one did)."""
+    key = override_at(exc.key_path, overrides)
+    if key is None:
+        return exc
+    return MissionError(exc.file, exc.key_path, f"{exc.detail} (set by the override {key} = {overrides[key]!r})")
 
 
 def load_map(path: Path) -> tuple[Map, bytes]:
     """Load a polygon map or a ROS map_server grid; return it and the bytes it came from."""
+    return _load_map(path, _read(_DISK, path, "file not found"), _DISK)
+
+
+def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
     from commsnav.core.map_spec import GridMapSpec, PolygonMapSpec
 
-    data = read_yaml(path)
-    raw = path.read_bytes()
+    data = parse_yaml(raw, path)
     if "image" in data:
         grid: GridMapSpec = validate(GridMapSpec, data, path)
-        image_path = (path.parent / grid.image).resolve()
-        occupancy, image_bytes = _read_occupancy(image_path, grid.negate, path)
+        image_path = source.locate(path, grid.image)
+        occupancy, image_bytes = _read_occupancy(source, image_path, grid.negate, path)
         the_map = map_from_grid(
             grid.name or path.stem,
             occupancy,
@@ -142,15 +232,17 @@ def _shape(spec: Any, path: Path, key: str) -> Any:
         raise MissionError(path, key, str(exc)) from None
 
 
-def _read_occupancy(image_path: Path, negate: bool, yaml_path: Path) -> tuple[Any, bytes]:
+def _read_occupancy(source: _Source, image_path: Path, negate: bool, yaml_path: Path) -> tuple[Any, bytes]:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        raw = image_path.read_bytes()
-    except FileNotFoundError:
+        raw = source.read(image_path)
+    except (FileNotFoundError, IsADirectoryError):
         raise MissionError(yaml_path, "image", f"image file not found: {image_path}") from None
+    except OSError as exc:
+        raise MissionError(yaml_path, "image", f"cannot read {image_path}: {exc.strerror}") from None
     try:
-        with Image.open(image_path) as img:
+        with Image.open(io.BytesIO(raw)) as img:
             gray = np.asarray(img.convert("L"), dtype=np.float64)
     except (UnidentifiedImageError, OSError, ValueError):
         raise MissionError(
@@ -159,3 +251,85 @@ def _read_occupancy(image_path: Path, negate: bool, yaml_path: Path) -> tuple[An
     # ROS map_server: p = (255 - v) / 255, or v / 255 when negate (field notes section 6).
     occupancy = gray / 255.0 if negate else (255.0 - gray) / 255.0
     return occupancy, raw
+
+
+class _Source(Protocol):
+    """Where a mission's files come from: the disk, or the bytes a task carries."""
+
+    def locate(self, base: Path, name: str) -> Path:
+        """The path that ``name`` (written in the file ``base``) refers to."""
+        ...
+
+    def read(self, path: Path) -> bytes:
+        """The bytes of a file (FileNotFoundError when there is none)."""
+        ...
+
+
+class _Disk:
+    """The files where they are."""
+
+    def locate(self, base: Path, name: str) -> Path:
+        return (base.parent / name).resolve()
+
+    def read(self, path: Path) -> bytes:
+        return path.read_bytes()
+
+
+_DISK = _Disk()
+
+
+def _link(base: Path, name: str) -> str:
+    return f"{base}\n{name}"
+
+
+class _Recorder(_Disk):
+    """The disk, keeping every path located and every file read."""
+
+    def __init__(self) -> None:
+        self.contents: dict[str, bytes] = {}
+        self.links: dict[str, str] = {}
+
+    def locate(self, base: Path, name: str) -> Path:
+        path = super().locate(base, name)
+        self.links[_link(base, name)] = str(path)
+        return path
+
+    def read(self, path: Path) -> bytes:
+        raw = super().read(path)
+        self.contents[str(path)] = raw
+        return raw
+
+
+@dataclass(frozen=True, eq=False)
+class MissionFiles:
+    """A mission file and every file it refers to, as bytes: a mission that travels.
+
+    Attributes:
+        path: the mission file, as it was named where it was read (errors and run.json name it).
+        contents: the bytes of every file read, by path.
+        links: how each file name written in a file was located (``BASE`` newline ``NAME`` -> path).
+    """
+
+    path: str
+    contents: Mapping[str, bytes]
+    links: Mapping[str, str]
+
+    def locate(self, base: Path, name: str) -> Path:
+        """Where the file ``name`` written in ``base`` was found when the files were kept."""
+        return Path(self.links.get(_link(base, name), str(base.parent / name)))
+
+    def read(self, path: Path) -> bytes:
+        """The bytes kept for a path."""
+        try:
+            return self.contents[str(path)]
+        except KeyError:
+            raise FileNotFoundError(str(path)) from None
+
+
+def _read(source: _Source, path: Path, missing: str) -> bytes:
+    try:
+        return source.read(path)
+    except FileNotFoundError:
+        raise MissionError(path, "", missing) from None
+    except OSError as exc:
+        raise MissionError(path, "", f"cannot read: {exc.strerror}") from None
