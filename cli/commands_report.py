@@ -18,6 +18,7 @@ from commsnav.cli.report_markdown import write_report
 from commsnav.cli.report_patrol import patrol_rate_map, patrol_rate_vs_distance
 from commsnav.cli.summary import print_summary, summarise
 from commsnav.runlog.analysis import RunSet, event_pairs, load_runs, recomputed_meta
+from commsnav.runlog.sweep.store import is_sweep_dir
 
 
 def register(app: typer.Typer) -> None:
@@ -171,8 +172,15 @@ def report(
     from the CSV, prints a summary per system and writes, into the report directory: rate
     against distance (mean and one-sigma band per system), rate against time of a run with an
     event beside the same system's run without it, the map with paths and final formations,
-    patrol rate maps and lap profiles, and with --animate a GIF per system.
+    patrol rate maps and lap profiles, and with --animate a GIF per system. A sweep directory
+    (commsnav sweep -o DIR) gets the outcome against each varied parameter instead, per system
+    with 95% intervals (docs/sweep.md).
     """
+    if any(is_sweep_dir(d) for d in run_dirs):
+        from commsnav.cli.report_sweep import sweep_report
+
+        sweep_report(run_dirs, output, as_json)
+        return
     if output is None:
         output = run_dirs[0] / "report" if len(run_dirs) == 1 else Path("report")
     result = build_report(run_dirs, output, animate=animate, show_progress=not as_json)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -140,10 +140,7 @@ def _print_outcome(loaded: Sweep, outcome: SweepOutcome) -> None:
 
 
 def _counts(rows: list[dict[str, Any]]) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for r in rows:
-        out[r["status"]] = out.get(r["status"], 0) + 1
-    return out
+    return dict(Counter(str(r["status"]) for r in rows))
 
 
 def _flow_stat(rows: list[dict[str, Any]], prefix: str) -> str:

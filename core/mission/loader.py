@@ -36,7 +36,7 @@ from commsnav.core.errors import MissionError
 from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
 from commsnav.core.mission.checks import check_mission
 from commsnav.core.mission.model import Mission
-from commsnav.core.mission.overrides import OverrideError, apply_overrides, override_at
+from commsnav.core.mission.overrides import OverrideError, apply_overrides, overrides_at
 from commsnav.core.mission.schema_errors import describe_validation_error, suggest
 from commsnav.core.mission.spec import MissionSpec
 
@@ -181,11 +181,12 @@ def _with_overrides(data: dict[str, Any], overrides: Mapping[str, Any], path: Pa
 
 
 def _blame(exc: MissionError, overrides: Mapping[str, Any]) -> MissionError:
-    """The error, saying which override set the value at fault (if one did)."""
-    key = override_at(exc.key_path, overrides)
-    if key is None:
+    """The error, saying which overrides set the values at fault (if any did)."""
+    keys = overrides_at(exc.key_path, overrides)
+    if not keys:
         return exc
-    return MissionError(exc.file, exc.key_path, f"{exc.detail} (set by the override {key} = {overrides[key]!r})")
+    given = ", ".join(f"{k} = {overrides[k]!r}" for k in keys)
+    return MissionError(exc.file, exc.key_path, f"{exc.detail} (set by the override{'s' * (len(keys) > 1)} {given})")
 
 
 def load_map(path: Path) -> tuple[Map, bytes]:

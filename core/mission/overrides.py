@@ -125,12 +125,13 @@ def _check_mapping(node: Any, where: KeyPath) -> None:
         raise OverrideError(format_key_path(where), "is a list, not a mapping: use an index, not a name")
 
 
-def override_at(key_path: str, keys: Iterable[str]) -> str | None:
-    """The override (of ``keys``) whose value an error at ``key_path`` is about, if one is.
+def overrides_at(key_path: str, keys: Iterable[str]) -> list[str]:
+    """The overrides (of ``keys``) whose values an error at ``key_path`` is about.
 
     An error is about an override when it is at the overridden value, inside it (the value is
     a mapping or list) or at a mapping that holds it (a check across fields, e.g. l < u).
     """
+    found = []
     for key in keys:
         try:
             where = format_key_path(parse_key_path(key))
@@ -139,5 +140,5 @@ def override_at(key_path: str, keys: Iterable[str]) -> str | None:
         inside = key_path.startswith((where + ".", where + "["))
         holds = bool(key_path) and where.startswith((key_path + ".", key_path + "["))
         if key_path == where or inside or holds:
-            return key
-    return None
+            found.append(key)
+    return found

@@ -24,7 +24,7 @@ from commsnav.core.mission.loader import (
     resolve_sweep,
     validate,
 )
-from commsnav.core.mission.overrides import OverrideError, format_key_path, override_at, parse_key_path
+from commsnav.core.mission.overrides import OverrideError, format_key_path, overrides_at, parse_key_path
 from commsnav.core.sweep.design import SweepPoint, grid_size, sweep_points
 from commsnav.core.sweep.spec import MAX_POINTS, ParameterRange, SweepSpec
 
@@ -110,9 +110,10 @@ def load_point(sweep: Sweep, point: SweepPoint) -> tuple[Mission, MissionFiles]:
     try:
         return collect_mission(sweep.mission, point.values)
     except MissionError as exc:
-        key = override_at(exc.key_path, point.values)
-        if key is None:
+        keys = overrides_at(exc.key_path, point.values)
+        if not keys:
             raise
+        key = keys[0]
         raise MissionError(
             sweep.path, f"parameters.{key}", f"{point.values[key]!r} (point {point.index}): {exc}"
         ) from None
