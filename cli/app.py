@@ -25,7 +25,8 @@ def _register() -> None:
     from commsnav.cli import commands_mission
 
     commands_mission.register(app)
-    for name in ("commands_plan", "commands_simulate", "commands_sweep", "commands_report", "commands_deploy"):
+    commands = ("commands_plan", "commands_simulate", "commands_sweep", "commands_report", "commands_deploy")
+    for name in commands:
         try:
             module = __import__(f"commsnav.cli.{name}", fromlist=["register"])
         except ModuleNotFoundError as exc:

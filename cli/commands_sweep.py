@@ -76,7 +76,9 @@ def sweep(
         outcome = _run(loaded, points, root, engine, duration, show=not as_json)
     except KeyboardInterrupt:
         interrupted = True
-        raise
+        err_console.print(f"interrupted: kept every result written so far in {root}; "
+                          "run the same command again to resume")
+        raise typer.Exit(common.EXIT_INTERRUPTED) from None
     finally:
         engine.close(cancel=interrupted)
     if as_json:
@@ -130,11 +132,11 @@ def _print_outcome(loaded: Sweep, outcome: SweepOutcome) -> None:
         status = ", ".join(f"{n} {s}" for s, n in _counts(rows).items())
         means = _flow_stat(done, "mean_rate_")
         mins = _flow_stat(done, "min_rate_")
-        table.add_row(str(point), *[str(rows[0][k]) for k in keys], system, status,
-                      f"{sum(int(r['goal_reached']) for r in done)}/{len(done)}" if done else "-", means, mins)
+        goal = f"{sum(int(r['goal_reached']) for r in done)}/{len(done)}" if done else "-"
+        table.add_row(str(point), *[str(rows[0][k]) for k in keys], system, status, goal, means, mins)
     console.print(table)
-    console.print(f"{outcome.ran} tasks run, {outcome.resumed} already done, {outcome.skipped} trials skipped "
-                  f"(no plan) in {outcome.wall_time:.1f} s; written to {outcome.root}")
+    console.print(f"{outcome.ran} tasks run, {outcome.resumed} already done, {outcome.skipped} trials "
+                  f"skipped (no plan) in {outcome.wall_time:.1f} s; written to {outcome.root}")
     for task, reason in outcome.failed:
         err_console.print(f"failed: {task}: {reason}", highlight=False)
 

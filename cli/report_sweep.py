@@ -70,7 +70,8 @@ def sweep_report(run_dirs: list[Path], output: Path | None, as_json: bool) -> No
     columns = (TextColumn("reading trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=err_console, transient=True, disable=as_json) as bar:
         task = bar.add_task("trials", total=None)
-        report = build_sweep_report(root, output, lambda done, total: bar.update(task, completed=done, total=total))
+        report = build_sweep_report(
+            root, output, lambda done, total: bar.update(task, completed=done, total=total))
     data = common.to_jsonable(report.to_json())
     (output / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     if as_json:
@@ -83,8 +84,8 @@ def sweep_report(run_dirs: list[Path], output: Path | None, as_json: bool) -> No
             out.add_column(col, justify="left" if col == "system" else "right")
         for g in groups:
             out.add_row(g.level.label, g.system + (f" {g.flow}" if len({x.flow for x in groups}) > 1 else ""),
-                        str(g.trials), _est(g.goal, share=True), _est(g.kept, share=True), _est(g.time_below, 1),
-                        _est(g.mean_rate), _est(g.min_rate))
+                        str(g.trials), _est(g.goal, share=True), _est(g.kept, share=True),
+                        _est(g.time_below, 1), _est(g.mean_rate), _est(g.min_rate))
         console.print(out)
     for note in report.results.notes:
         err_console.print(f"note: {note}", highlight=False)
@@ -125,7 +126,8 @@ def _figure(key: str, groups: list[Group], results: SweepResults, path: Path) ->
                 _line(ax, [xs[g.level] + shift for g in mine], [getattr(g, name) for g in mine],
                       system_colour(system), FLOW_STYLES[f % len(FLOW_STYLES)], label)
         if name in ("mean_rate", "min_rate"):
-            a_min = [(xs[g.level], g.a_min) for g in groups if math.isfinite(g.a_min) and g.system == results.systems[0]]
+            a_min = [(xs[g.level], g.a_min) for g in groups
+                     if math.isfinite(g.a_min) and g.system == results.systems[0]]
             if a_min:
                 ax.plot(*zip(*sorted(set(a_min)), strict=True), "k--", lw=1, label="a_min")
         unplanned = [lv for lv in levels if all(g.trials == 0 for g in groups if g.level == lv)
@@ -185,8 +187,8 @@ def _write_markdown(report: SweepReport) -> None:
         f"Generated {datetime.now().astimezone().isoformat(timespec='seconds')} by commsnav "
         f"{versions().get('commsnav', '?')} from `{res.root}`: mission {rec.get('mission')}, "
         f"{spec.get('design', 'grid')} design over {', '.join(f'`{p}`' for p in res.parameters)}, "
-        f"{len(res.points)} point(s), systems {', '.join(res.systems)}, {spec.get('trials')} trial(s) per point "
-        f"and system, seed {spec.get('seed')}. Trials: "
+        f"{len(res.points)} point(s), systems {', '.join(res.systems)}, {spec.get('trials')} trial(s) "
+        f"per point and system, seed {spec.get('seed')}. Trials: "
         + ", ".join(f"{n} {s}" for s, n in _counts([t.status for t in res.trials]).items()) + ".",
         "",
         "Statistics are recomputed from each trial's `log.csv` (as `commsnav report` does for a run). "
@@ -198,7 +200,8 @@ def _write_markdown(report: SweepReport) -> None:
         "",
     ]
     for fig in report.figures:
-        parts += [f"## {fig.title}", "", f"![{fig.title}]({os.path.relpath(fig.path, here)})", "", fig.caption, ""]
+        link = os.path.relpath(fig.path, here)
+        parts += [f"## {fig.title}", "", f"![{fig.title}]({link})", "", fig.caption, ""]
         key = fig.title.removeprefix("Outcome against ")
         parts += [_group_table(report.groups[key]), ""]
     parts += ["## Points", "", _points_table(res), ""]
@@ -225,8 +228,8 @@ def _group_table(groups: list[Group]) -> str:
 
 
 def _points_table(res: SweepResults) -> str:
-    rows = [[str(p["point"]), *[str(p.get("parameters", {}).get(k)) for k in res.parameters], str(p.get("seed")),
-             str(p.get("status")), str(p.get("reason", "")) or "-"] for p in res.points]
+    rows = [[str(p["point"]), *[str(p.get("parameters", {}).get(k)) for k in res.parameters],
+             str(p.get("seed")), str(p.get("status")), str(p.get("reason", "")) or "-"] for p in res.points]
     return table(["point", *res.parameters, "seed", "plan", "reason"], rows)
 
 
@@ -244,8 +247,9 @@ def _group_json(g: Group) -> dict[str, Any]:
         return {"value": e.value, "low": e.low, "high": e.high, "n": e.n}
 
     return {"value": g.level.label, "x": g.level.x, "system": g.system, "flow": g.flow, "trials": g.trials,
-            "points": g.points, "unplanned": g.unplanned, "goal": est(g.goal), "time_below": est(g.time_below),
-            "kept": est(g.kept), "mean_rate": est(g.mean_rate), "min_rate": est(g.min_rate), "a_min": g.a_min}
+            "points": g.points, "unplanned": g.unplanned, "goal": est(g.goal), "kept": est(g.kept),
+            "time_below": est(g.time_below), "mean_rate": est(g.mean_rate), "min_rate": est(g.min_rate),
+            "a_min": g.a_min}
 
 
 def _counts(items: list[str]) -> dict[str, int]:

@@ -186,7 +186,8 @@ def _blame(exc: MissionError, overrides: Mapping[str, Any]) -> MissionError:
     if not keys:
         return exc
     given = ", ".join(f"{k} = {overrides[k]!r}" for k in keys)
-    return MissionError(exc.file, exc.key_path, f"{exc.detail} (set by the override{'s' * (len(keys) > 1)} {given})")
+    plural = "s" if len(keys) > 1 else ""
+    return MissionError(exc.file, exc.key_path, f"{exc.detail} (set by the override{plural} {given})")
 
 
 def load_map(path: Path) -> tuple[Map, bytes]:

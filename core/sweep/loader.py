@@ -81,7 +81,8 @@ def check_sweep(spec: SweepSpec, path: Path) -> None:
         seen[canonical] = key
         if isinstance(choice, ParameterRange):
             if spec.design == "grid":
-                raise MissionError(path, where, "a grid needs a list of values (ranges are for design: random)")
+                raise MissionError(path, where, "a grid needs a list of values (ranges are for "
+                                   "design: random)")
             if not choice.low < choice.high:
                 raise MissionError(path, where, f"expected low < high, got {choice.low} and {choice.high}")
             if choice.log and choice.low <= 0:

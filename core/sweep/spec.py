@@ -52,7 +52,8 @@ class SweepSpec(_Strict):
     systems: list[SystemName] = Field(default=["hybrid"], min_length=1, description="Systems to run.")
     trials: int = Field(default=10, ge=1, le=10_000, description="Trials per point and system.")
     seed: int = Field(
-        default=0, ge=0, description="Seed of the design, the plans and the trials (as commsnav simulate --seed)."
+        default=0, ge=0,
+        description="Seed of the design, the plans and the trials (as commsnav simulate --seed).",
     )
     replicates: int = Field(
         default=1, ge=1, le=1000,

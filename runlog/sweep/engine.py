@@ -12,6 +12,7 @@ because a task failed.
 from __future__ import annotations
 
 import logging
+import signal
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -63,13 +64,21 @@ class Engine(Protocol):
         ...
 
 
+def _ignore_ctrl_c() -> None:
+    """Worker processes leave Ctrl-C to the client, which stops them (no traceback from each)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalEngine:
     """Local worker processes: a ProcessPoolExecutor, replaced when a worker dies."""
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         self.description: dict[str, Any] = {"engine": "local", "workers": workers}
-        self._pool = ProcessPoolExecutor(max_workers=workers)
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_ctrl_c)
 
     @property
     def slots(self) -> int:
@@ -87,11 +96,21 @@ class LocalEngine:
     def renew(self) -> None:
         """A new pool for the broken one."""
         self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        self._pool = self._new_pool()
 
     def close(self, cancel: bool) -> None:
-        """Shut the pool down."""
-        self._pool.shutdown(wait=True, cancel_futures=cancel)
+        """Shut the pool down; with ``cancel`` (Ctrl-C) stop the running tasks too."""
+        if not cancel:
+            self._pool.shutdown(wait=True)
+            return
+        terminate = getattr(self._pool, "terminate_workers", None)  # Python 3.14
+        if terminate is not None:
+            terminate()
+            return
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()  # what they were running is not saved, and runs again on resume
 
 
 class DaskEngine:
@@ -118,7 +137,7 @@ class DaskEngine:
             with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
                 self._cluster = LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address=None, silence_logs=logging.ERROR,
+                    dashboard_address=None, silence_logs=logging.CRITICAL,
                 )
             self._client: Any = Client(self._cluster)
             self.description: dict[str, Any] = {"engine": "dask", "cluster": f"local:{workers}"}
@@ -173,7 +192,8 @@ class DaskEngine:
             if found != mine:
                 raise EngineError(
                     f"worker {worker} runs commsnav {found['commsnav']} on Python {found['python']}; "
-                    f"this client has {mine['commsnav']} on {mine['python']} (install the same on every worker)"
+                    f"this client has {mine['commsnav']} on {mine['python']} "
+                    "(install the same on every worker)"
                 )
 
 

@@ -89,7 +89,8 @@ def read_sweep(root: Path, on_trial: Callable[[int, int], None] | None = None) -
     total, done = len(points) * len(systems) * trials, 0
     for path, point in zip(paths, points, strict=True):
         folder = path.parent
-        failed = {(f.get("system"), f.get("trial")): f.get("reason", "") for f in point.get("failed_trials", [])}
+        failed = {(f.get("system"), f.get("trial")): f.get("reason", "")
+                  for f in point.get("failed_trials", [])}
         for system in systems:
             for trial in range(trials):
                 out.trials.append(_trial(folder, point, system, trial, failed, out))
@@ -108,7 +109,8 @@ def _point(path: Path) -> dict[str, Any]:
 
 def _trial(folder: Path, point: dict[str, Any], system: str, trial: int, failed: dict[Any, str],
            out: SweepResults) -> SweepTrial:
-    base = {"point": point["point"], "values": dict(point.get("parameters", {})), "system": system, "trial": trial}
+    base = {"point": point["point"], "values": dict(point.get("parameters", {})), "system": system,
+            "trial": trial}
     if point.get("status") != "planned":
         return SweepTrial(**base, status=str(point.get("status")), reason=str(point.get("reason", "")))
     directory = folder / system / f"trial-{trial:02d}"
@@ -196,13 +198,15 @@ def by_parameter(results: SweepResults, key: str) -> list[Group]:
                     and _key(t.values.get(key)) in level.values and t.outcome is not None]
             goal = wilson(sum(bool(t.outcome and t.outcome.get("task_done")) for t in done), len(done))
             for label in results.labels or [""]:
-                flows = [f for t in done for f in (t.outcome or {}).get("flows", []) if f.get("flow") == label]
+                flows = [f for t in done for f in (t.outcome or {}).get("flows", [])
+                         if f.get("flow") == label]
                 groups.append(Group(
                     level, system, label, len(done), len(points), unplanned, goal,
                     wilson(sum(f["time_below"] == 0 for f in flows), len(flows)),
                     t_mean([f["time_below"] for f in flows], floor=0.0),
                     t_mean([f["mean_rate"] for f in flows], floor=0.0),
-                    t_mean([f["min_rate"] for f in flows], floor=0.0), t_mean([f["a_min"] for f in flows]).value,
+                    t_mean([f["min_rate"] for f in flows], floor=0.0),
+                    t_mean([f["a_min"] for f in flows]).value,
                 ))
     return groups
 

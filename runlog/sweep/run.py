@@ -120,7 +120,8 @@ def run_sweep(sweep: Sweep, points: list[LoadedPoint], root: Path, engine: Engin
     store.open({
         "format": SWEEP_FORMAT, "version": SWEEP_VERSION, "name": sweep.name, "sweep_file": str(sweep.path),
         "mission": points[0].mission.name, "mission_file": str(sweep.mission),
-        "sweep": spec.model_dump(mode="json"), "duration": duration, "fingerprint": fingerprint(points, duration),
+        "sweep": spec.model_dump(mode="json"), "duration": duration,
+        "fingerprint": fingerprint(points, duration),
         "parameters": list(spec.parameters), "points": len(points), "status": "running", "runs": [run_info],
         "versions": versions(),
     })
@@ -150,7 +151,8 @@ def run_sweep(sweep: Sweep, points: list[LoadedPoint], root: Path, engine: Engin
             outcome.skipped += per_point
     tell(outcome.resumed + outcome.skipped, "resumed")
 
-    def on_result(task: PlanTask | TrialTask, result: PlanResult | TrialResult) -> Iterable[PlanTask | TrialTask]:
+    def on_result(task: PlanTask | TrialTask,
+                  result: PlanResult | TrialResult) -> Iterable[PlanTask | TrialTask]:
         lp = by_index[task.point]
         if isinstance(result, PlanResult):
             store.save_plan(lp.point, result)
@@ -194,7 +196,8 @@ def run_sweep(sweep: Sweep, points: list[LoadedPoint], root: Path, engine: Engin
     finally:
         _write_results(sweep, store, points, outcome)
         outcome.wall_time = time.perf_counter() - started
-        run_info.update(finished=_now(), wall_time=outcome.wall_time, ran=outcome.ran, resumed=outcome.resumed)
+        run_info.update(finished=_now(), wall_time=outcome.wall_time, ran=outcome.ran,
+                        resumed=outcome.resumed)
         store.save_record(status="interrupted" if outcome.interrupted else "finished",
                           point_status=outcome.points, trial_status=outcome.trials,
                           failed=[{"task": t, "reason": r} for t, r in outcome.failed])

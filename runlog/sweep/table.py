@@ -45,13 +45,14 @@ def trial_rows(sweep: Sweep, store: SweepStore, labels: list[str]) -> list[dict[
                 }
                 meta = store.finished_trial(point.index, system, trial) if plan_status == "planned" else None
                 if meta is not None:
-                    row.update(status="finished", reason="", **outcome_cells(meta, labels))
+                    row.update(status="finished", reason=None, **outcome_cells(meta, labels))
                 elif plan_status in ("infeasible", "no_plan", "invalid", "failed", "error"):
                     row.update(status="failed" if plan_status == "error" else plan_status,
-                               reason=record.get("reason", ""))
+                               reason=record.get("reason") or None)
                 else:
                     reason = store.failure(point, system, trial)
-                    row.update(status="failed" if reason else "pending", reason=reason or "")
+                    row.update(status="failed" if reason else "pending",
+                               reason=reason.splitlines()[0] if reason else None)
                 rows.append(row)
     return rows
 

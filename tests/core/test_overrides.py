@@ -31,7 +31,8 @@ def test_key_paths_parse_in_both_styles(text, parts):
     assert parse_key_path(format_key_path(parts)) == parts
 
 
-@pytest.mark.parametrize("text", ["", "0.a_min", "flows..a_min", "flows.", "flows[x]", "a b", "flows.0.a-min"])
+@pytest.mark.parametrize("text", ["", "0.a_min", "flows..a_min", "flows.", "flows[x]", "a b",
+                                  "flows.0.a-min"])
 def test_malformed_key_paths_are_refused(text):
     with pytest.raises(OverrideError, match="not a key path"):
         parse_key_path(text)

@@ -37,7 +37,8 @@ BAD = [
     ({**BASE, "samples": 3}, "samples", "only for design: random"),
     ({**BASE, "design": "random", "samples": 2, "parameters": {"channel.l0_dbm": {"low": 1, "high": 1}}},
      "parameters.channel.l0_dbm", "low < high"),
-    ({**BASE, "design": "random", "samples": 2, "parameters": {"planner.margin": {"low": 0, "high": 1, "log": True}}},
+    ({**BASE, "design": "random", "samples": 2,
+      "parameters": {"planner.margin": {"low": 0, "high": 1, "log": True}}},
      "parameters.planner.margin", "low > 0"),
     ({**BASE, "systems": ["hybrid", "hybrid"]}, "systems", "twice"),
     ({**BASE, "parameters": {"a": list(range(400)), "b": list(range(400))}}, "parameters", "more than"),
@@ -70,8 +71,8 @@ def test_a_grid_is_every_combination_first_parameter_slowest(tmp_path):
     assert grid_size(sweep.spec) == 6 and len(sweep.points) == 12
     combos = [(p.values["flows.0.a_min"], p.values["planner.margin"]) for p in sweep.points[::2]]
     assert combos == [(a, m) for a in (0.3, 0.4) for m in (0.02, 0.05, 0.1)]
-    assert [(p.index, p.design, p.replicate, p.seed) for p in sweep.points[:3]] == [(0, 0, 0, 5), (1, 0, 1, 6),
-                                                                                   (2, 1, 0, 5)]
+    first = [(p.index, p.design, p.replicate, p.seed) for p in sweep.points[:3]]
+    assert first == [(0, 0, 0, 5), (1, 0, 1, 6), (2, 1, 0, 5)]
 
 
 @settings(max_examples=30, deadline=None)

@@ -1,9 +1,9 @@
 """The sweep engine: workers that die, retries alone, and tasks that add tasks."""
 
 import pytest
+from sweep_tasks import square_or_die
 
 from commsnav.runlog.sweep.engine import EngineError, LocalEngine, parse_local, run_tasks
-from sweep_tasks import square_or_die
 
 
 def run(engine, tasks, more=None):
