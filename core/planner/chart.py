@@ -308,9 +308,14 @@ def build_chart(skeleton: Skeleton, key: tuple[int, ...]) -> Chart:
             stack.pop()
             if stack:
                 seq.append(stack[-1][0])
-    pts = skeleton.nodes[np.asarray(seq)]
+    return polyline_chart(skeleton.region, skeleton.nodes[np.asarray(seq)])
+
+
+def polyline_chart(region: BaseGeometry, points: FloatArray) -> Chart:
+    """The chart of a polyline in ``region`` (stations every STATION_STEP along it)."""
+    pts = np.asarray(points, dtype=np.float64)
     pts = pts if len(pts) > 1 else np.vstack([pts, pts + [1e-6, 0.0]])
-    return _ribbon(skeleton.region, _subdivide(pts))
+    return _ribbon(region, _subdivide(pts))
 
 
 def _subdivide(pts: FloatArray) -> FloatArray:

@@ -3,27 +3,30 @@
 Sensing robots must end within their goal's tolerance; where the support robots end is the
 planner's choice. The search (random sampling cost 2.6-3.3 s in the prototype, field notes 8):
 
-1. for every flow, the shortest path between its end points in free space eroded by the relay
-   radius: a visibility graph over the reflex vertices of the eroded polygon (good relay
-   placements hug the inner corners, which is where that path bends);
-2. seeds: relays at the corners of those paths (the rest splitting the longest hops), and
-   relays evenly spaced along them; support robots are assigned to slots by the smallest
-   total squared distance from their starts;
-3. a compass search over the relays' arc-length positions on the paths, maximising the
-   routing slack s, then a small 2-D polish in chart coordinates (sensing robots may move
-   within their tolerance);
+1. a tree joining the flows' fixed ends (goals, static robots) in free space eroded by the
+   relay radius (:func:`flow_tree`, a greedy Steiner tree): shortest paths, each a
+   visibility graph over the reflex vertices of the eroded polygon (good relay placements
+   hug the inner corners, which is where those paths bend), a path that joins the tree
+   cut where it meets it, so relays shared by several flows (goals in different branches)
+   are placed once;
+2. seeds: relays at the corners of the tree's branches (the rest splitting the longest
+   hops), and relays evenly spaced along them, in proportion to the branches' lengths;
+   support robots are assigned to slots by the smallest total squared distance from their
+   starts;
+3. a compass search over the relays' arc-length positions on the branches, maximising the
+   routing slack s, then a small 2-D polish (sensing robots may move within their
+   tolerance);
 4. the fewest relays that reach the margin, plus ``RELAY_SPARE``, are used (found with
    the same search, stopping at the first feasible formation); the other support robots
    stay where they start, so the RRT moves only the robots that have to move.
 
-Every evaluated formation is a chart image, so it is in free space by construction; the
-validity checker still checks it. The result is a handful of valid goal formations, best
+Every evaluated robot position is snapped into the robot's region (:mod:`.routes`), so it
+is in free space and reachable by construction; the validity checker still checks it. The result is a handful of valid goal formations, best
 first, that OMPL's ``GoalStates`` can sample (RRTConnect and RRT* both use it).
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -38,7 +41,8 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 from commsnav.core.errors import PlanningError
-from commsnav.core.planner.rrt import TeamChart
+from commsnav.core.planner.budget import Budget
+from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
 
 FloatArray = npt.NDArray[np.float64]
@@ -46,6 +50,7 @@ FloatArray = npt.NDArray[np.float64]
 _MIN_STEP = 0.1  # m; the compass search stops below this step
 _CORNER_MERGE = 0.6  # m; path vertices closer than this are one corner
 RELAY_SPARE = 1  # relays placed beyond the fewest that reach the margin
+TREE_JOIN = 1.0  # m; a new branch of the flow tree starts where its path leaves the tree
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,6 @@ class GoalSearch:
 
     Attributes:
         formations: (G, N, 2) valid goal formations, best slack first.
-        states: (G, 2M') the same as chart states of the movers' sub-chart.
         slack: routing slack s of the best one.
         evaluations: formations evaluated.
         paths: shortest paths (P, 2) of the flows, for plots and reports.
@@ -62,7 +66,6 @@ class GoalSearch:
     """
 
     formations: FloatArray
-    states: FloatArray
     slack: float
     evaluations: int
     paths: tuple[FloatArray, ...]
@@ -146,7 +149,7 @@ def _seeds(length: float, corners: FloatArray, m: int) -> list[FloatArray]:
     return [np.sort(np.asarray(at)), even]
 
 
-def find_goal_formations(validity: Validity, team: TeamChart, deadline: float, count: int = 3,
+def find_goal_formations(validity: Validity, regions: Regions, budget: Budget, count: int = 3,
                          on_eval: Callable[[], None] | None = None) -> GoalSearch:
     """Search valid goal formations (see the module docstring).
 
@@ -155,24 +158,24 @@ def find_goal_formations(validity: Validity, team: TeamChart, deadline: float, c
 
     Args:
         validity: the mission's validity checker.
-        team: the team chart (every candidate is a chart image).
-        deadline: ``time.monotonic()`` after which the search stops with what it has.
+        regions: the mobile robots' regions (every candidate is snapped into them).
+        budget: the search stops with what it has at its deadline (stage ``goal``).
         count: how many goal formations to return at most.
         on_eval: called after every evaluation (progress reporting).
 
     Raises:
         InfeasibleError: no goal formation reaches the planning margin; names the flow,
-            robot and shortfall of the best formation found.
+            robot and shortfall of the best formation found, and that best slack.
     """
     mission = validity.mission
     goals = {mission.index(g.robot): (np.array(mission.point(g.at)), g.tolerance)
              for g in (mission.spec.task.goals or [])}
-    base = team.fixed.copy()
+    base = mission.starts.copy()
     for i, (p, _) in goals.items():
-        base[i] = _snap(team, i, p)
-    support = [i for i in team.mobile if i not in goals]
+        base[i] = regions.snap(i, p)
+    support = [i for i in mission.mobile if i not in goals]
     radius = float(np.max(validity.radius, initial=0.0))
-    paths = _flow_paths(validity, base, mission.map.eroded(radius + 0.02), support)
+    paths = flow_tree(validity, base, mission.map.eroded(radius + 0.02), support)
     evals = [0]
     snapped: dict[tuple[int, int, float], FloatArray] = {}
 
@@ -181,7 +184,7 @@ def find_goal_formations(validity: Validity, team: TeamChart, deadline: float, c
         for robot, slot, uu in zip(owner, slots, u, strict=True):
             key = (robot, slot, round(float(uu), 9))
             if key not in snapped:
-                snapped[key] = _snap(team, robot, _point_at(paths[slot], uu))
+                snapped[key] = regions.snap(robot, _point_at(paths[slot], uu))
             f[robot] = snapped[key]
         return f
 
@@ -196,15 +199,15 @@ def find_goal_formations(validity: Validity, team: TeamChart, deadline: float, c
         lengths = np.array([_length(paths[k]) for k in slots])
         out = []
         for seed in _slot_seeds(paths, slots):
-            owner = _assign(team.fixed, support, [_point_at(paths[k], u)
-                                                  for k, u in zip(slots, seed, strict=True)])
+            owner = _assign(mission.starts, support, [_point_at(paths[k], u)
+                                                      for k, u in zip(slots, seed, strict=True)])
 
             def objective(uu: FloatArray, o: list[int] = owner) -> float:
                 return evaluate(place(uu, o, slots))
 
-            u, slack = _compass(objective, seed, lengths, deadline, enough)
+            u, slack = _compass(objective, seed, lengths, budget, enough)
             out.append((slack, place(u, owner, slots), owner))
-            if slack >= enough or time.monotonic() > deadline:
+            if slack >= enough or budget.expired("goal"):
                 break
         return sorted(out, key=lambda t: -t[0])
 
@@ -213,32 +216,30 @@ def find_goal_formations(validity: Validity, team: TeamChart, deadline: float, c
         if search(m, validity.margin)[0][0] >= validity.margin:
             use = min(m + RELAY_SPARE, len(support))
             break
+        if budget.expired("goal"):
+            break
     tried = search(use, np.inf)
     best_slack, best, owner = tried[0]
     movers = sorted([*goals, *owner])
-    best, best_slack = _polish(evaluate, team, best, best_slack, goals, movers, deadline)
+    best, best_slack = _polish(evaluate, regions, best, best_slack, goals, movers, budget)
     if best_slack < validity.margin:
-        raise infeasible_error(validity, "goal formation", validity.route(best))
+        late = ", search cut short by the time limit" if "goal" in budget.hits else ""
+        err = infeasible_error(validity, "goal formation", validity.route(best))
+        err.args = (f"{err} (best routing slack {best_slack:.3f} over {evals[0]} placements "
+                    f"of {len(owner)} relays{late}; margin {validity.margin})",)
+        raise err
     found = [best] + [f for s, f, o in tried[1:] if s >= validity.margin and o == owner]
     found = [f for f in found if validity.formation_ok(f)][:count]
     if not found:
         raise PlanningError("goal formation search: no candidate passed the validity check")
-    sub = team.subset(tuple(movers))
-    states = np.stack([sub.state_of(f) for f in found])
-    return GoalSearch(np.stack(found), states, best_slack, evals[0], tuple(paths), tuple(movers))
+    return GoalSearch(np.stack(found), best_slack, evals[0], tuple(paths), tuple(movers))
 
 
-def _snap(team: TeamChart, robot: int, point: FloatArray) -> FloatArray:
-    """The position nearest to ``point`` that the robot's chart covers."""
-    c = team.chart_of(robot)
-    return np.asarray(c.to_world(c.from_world(point)[0]), dtype=np.float64)
-
-
-def _move(team: TeamChart, formation: FloatArray, robot: int, delta: FloatArray) -> FloatArray:
-    """A copy of ``formation`` with ``robot`` moved by ``delta`` in chart coordinates."""
-    c = team.chart_of(robot)
+def _move(regions: Regions, formation: FloatArray, robot: int, delta: FloatArray
+          ) -> FloatArray:
+    """A copy of ``formation`` with ``robot`` moved by ``delta`` (kept in its region)."""
     out = np.array(formation, dtype=np.float64)
-    out[robot] = c.to_world(c.from_world(out[robot])[0] + delta)
+    out[robot] = regions.snap(robot, out[robot] + delta)
     return out
 
 
@@ -246,17 +247,52 @@ def _length(path: FloatArray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def _flow_paths(validity: Validity, base: FloatArray, region: BaseGeometry, support: list[int]
-                ) -> list[FloatArray]:
-    """Shortest paths between the fixed ends (goals, static robots) of every flow."""
+def flow_tree(validity: Validity, base: FloatArray, region: BaseGeometry,
+              support: list[int]) -> list[FloatArray]:
+    """Branches of a tree joining the fixed ends of the flows (goals, static robots).
+
+    A greedy Steiner tree over shortest paths: from the first flow's fixed end, the terminal
+    nearest to the tree joins it along its shortest path, cut where the path comes within
+    ``TREE_JOIN`` of the tree; every branch is one relay path, so relays that serve several
+    flows are placed once.
+    """
     fixed_ends = set(range(len(base))) - set(support)
-    paths = [shortest_path(region, base[f.destination], base[f.source])
-             for f in validity.solver.spec.flows
-             if f.source in fixed_ends and f.destination in fixed_ends]
-    if not paths:  # every flow has a free end: relays between a static robot and the goals
+    terms: list[int] = []
+    for f in validity.solver.spec.flows:
+        if f.source in fixed_ends and f.destination in fixed_ends:
+            terms.extend(t for t in (f.destination, f.source) if t not in terms)
+    if not terms:  # every flow has a free end: relays between a static robot and the goals
         static = [i for i in range(len(base)) if i not in validity.mission.mobile]
-        paths.append(shortest_path(region, base[static[0]], base[validity.mission.mobile[0]]))
-    return paths
+        return [shortest_path(region, base[static[0]], base[validity.mission.mobile[0]])]
+    joined, branches = [terms[0]], []
+    todo = [t for t in terms[1:] if np.linalg.norm(base[t] - base[terms[0]]) > 1e-9]
+    while todo:
+        pairs = [(t, shortest_path(region, base[u], base[t])) for t in todo for u in joined]
+        t, path = min(pairs, key=lambda tp: _length(tp[1]))
+        branches.append(_cut(path, branches))
+        joined.append(t)
+        todo.remove(t)
+    return branches
+
+
+def _cut(path: FloatArray, tree: list[FloatArray]) -> FloatArray:
+    """The part of ``path`` (from the tree to a terminal) beyond its last point near the tree."""
+    if not tree:
+        return path
+    lines = shapely.union_all([shapely.LineString(b) if len(b) > 1 else shapely.Point(b[0])
+                               for b in tree])
+    length = _length(path)
+    u = np.linspace(0.0, length, max(2, int(np.ceil(length / 0.2)) + 1))
+    near = shapely.distance(lines, shapely.points(_point_at(path, u))) < TREE_JOIN
+    if not near.any():
+        return path
+    cut = float(u[int(np.flatnonzero(near)[-1])])
+    if cut >= length - 1e-9:
+        return path[-1:].repeat(2, axis=0)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    rest = path[arc > cut]
+    return np.vstack([_point_at(path, np.array([cut])), rest])
 
 
 def _allocate(paths: list[FloatArray], m: int) -> list[int]:
@@ -291,14 +327,14 @@ def _assign(starts: FloatArray, support: list[int], points: list[FloatArray]) ->
 
 
 def _compass(f: Callable[[FloatArray], float], x0: FloatArray, upper: FloatArray,
-             deadline: float, enough: float) -> tuple[FloatArray, float]:
+             budget: Budget, enough: float) -> tuple[FloatArray, float]:
     """Maximise f by a compass search on [0, upper], steps halving down to _MIN_STEP.
 
     Stops early once f reaches ``enough``.
     """
     x, fx = x0.astype(np.float64).copy(), f(x0)
     step = float(np.max(upper, initial=1.0)) / max(4 * (len(x0) + 1), 1)
-    while step >= _MIN_STEP and len(x) and time.monotonic() < deadline and fx < enough:
+    while step >= _MIN_STEP and len(x) and fx < enough and not budget.expired("goal"):
         improved = False
         for j in range(len(x)):
             for sign in (1.0, -1.0):
@@ -313,17 +349,17 @@ def _compass(f: Callable[[FloatArray], float], x0: FloatArray, upper: FloatArray
     return x, fx
 
 
-def _polish(evaluate: Callable[[FloatArray], float], team: TeamChart, f0: FloatArray,
+def _polish(evaluate: Callable[[FloatArray], float], regions: Regions, f0: FloatArray,
             s0: float, goals: dict[int, tuple[FloatArray, float]], movers: list[int],
-            deadline: float) -> tuple[FloatArray, float]:
-    """Small 2-D compass moves of the moving robots in chart coordinates."""
+            budget: Budget) -> tuple[FloatArray, float]:
+    """Small 2-D compass moves of the moving robots (kept in their regions)."""
     best, best_s = f0, s0
     step = 0.4
-    while step >= _MIN_STEP and time.monotonic() < deadline:
+    while step >= _MIN_STEP and not budget.expired("goal"):
         improved = False
         for i in movers:
             for d in ((step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)):
-                cand = _move(team, best, i, np.array(d))
+                cand = _move(regions, best, i, np.array(d))
                 if i in goals and np.linalg.norm(cand[i] - goals[i][0]) > goals[i][1]:
                     continue
                 s = evaluate(cand)

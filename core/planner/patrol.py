@@ -25,7 +25,6 @@ Pure: no printing, no files, randomness only from the generator passed in.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -36,6 +35,7 @@ from commsnav.core.errors import PlanningError
 from commsnav.core.mission import Mission
 from commsnav.core.planner import placement as pl
 from commsnav.core.planner import rrt, waypoints
+from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.patrol_route import PatrolRoute, patrol_route
 from commsnav.core.planner.plan import PlanLeg, PlanPatrol, PlanStations
 from commsnav.core.planner.validity import Validity, infeasible_error
@@ -70,7 +70,7 @@ class PatrolOutcome:
 
 
 def place_supports(validity: Validity, route: PatrolRoute, team: rrt.TeamChart,
-                   deadline: float) -> pl.PlacementResult:
+                   budget: Budget) -> pl.PlacementResult:
     """Fixed stations if possible, else stations per run of consecutive legs.
 
     Raises:
@@ -85,13 +85,12 @@ def place_supports(validity: Validity, route: PatrolRoute, team: rrt.TeamChart,
     if not len(cand):
         raise PlanningError("patrol: no free space for the support robots' stations away "
                             "from the patrol route")
-    now = time.monotonic()
-    search = pl.PlacementSearch(validity, route, support, cand, deadline)
-    search.deadline = now + 0.5 * (deadline - now)  # half the time to find a fixed one
+    search = pl.PlacementSearch(validity, route, support, cand, budget)
+    search.budget = budget.share(0.5)  # half the time to find a fixed one
     n_legs = len(route.legs)
     origins = mission.starts[list(support)]
     fixed = search.search(tuple(range(n_legs)), origins, [])
-    search.deadline = deadline
+    search.budget = budget
     runs: list[tuple[tuple[int, ...], tuple[int, ...]]] = []  # (legs, candidate per robot)
     if not isinstance(fixed, pl.Unserved):
         runs.append((tuple(range(n_legs)), fixed))
@@ -147,30 +146,31 @@ def _unserved(validity: Validity, route: PatrolRoute, search: pl.PlacementSearch
     return infeasible_error(validity, route.where(route.samples[got.sample]), validity.route(f))
 
 
-def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator, t0: float,
-                deadline: float, algorithm: str, tick: Tick) -> PatrolOutcome:
+def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator,
+                budget: Budget, algorithm: str, tick: Tick) -> PatrolOutcome:
     """The patrol pipeline of the module docstring.
 
     Args:
         mission: the mission (its task is a patrol).
         validity: the whole team's validity checker (start formation already checked).
         gen: the planner's generator.
-        t0: ``time.monotonic()`` when planning began.
-        deadline: ``time.monotonic()`` by which the plan must be done.
+        budget: the plan's time budget (its start is when planning began).
         algorithm: ``rrtconnect`` or ``rrtstar``.
         tick: progress callback, called with the stage name.
     """
-    from commsnav.core.planner import SHORTCUT_ATTEMPTS
+    from commsnav.core.planner.pipeline import SHORTCUT_ATTEMPTS
 
+    t0 = budget.start
     tick("charts")
     route = patrol_route(mission)
     starts = mission.starts
     roots = np.repeat(route.points[:1], len(mission.mobile), axis=0)
     team = rrt.team_chart(mission.map, starts, mission.mobile, validity.radius, roots)
-    t_chart = time.monotonic()
+    t_chart = budget.now()
     tick("placement")
-    placed = place_supports(validity, route, team, t0 + PLACEMENT_SHARE * (deadline - t0))
-    t_place = time.monotonic()
+    placed = place_supports(validity, route, team, budget.until(
+        t0 + PLACEMENT_SHARE * budget.limit))
+    t_place = budget.now()
     tick("rrt")
     sup, robot = list(placed.support), route.robot
     mover = Validity(mission, solver=validity.solver, movers=(robot,))
@@ -183,7 +183,7 @@ def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator, 
         return f
 
     def move(a: FloatArray, b: FloatArray) -> FloatArray:
-        path, v = _move_supports(mission, validity, a, b, gen, deadline, algorithm, tick)
+        path, v = _move_supports(mission, validity, a, b, gen, budget, algorithm, tick)
         checkers.append(v)
         return path
 
@@ -194,11 +194,11 @@ def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator, 
         approach = move(deploy[-1], at(first, route.points[0]))
     prefix = np.concatenate([deploy, approach[1:]])
     lap, spans = _lap(route, placed, at, mover, move)
-    t_rrt = time.monotonic()
+    t_rrt = budget.now()
     tick("shortcut")
     raw = rrt.path_length(prefix)
     prefix = rrt.shortcut(prefix, validity, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("shortcut"))
-    t_short = time.monotonic()
+    t_short = budget.now()
     tick("waypoints")
     pre = waypoints.make_waypoints(prefix, validity, mission.spec.planner.waypoint_step)
     one = waypoints.make_waypoints(lap, validity, mission.spec.planner.waypoint_step)
@@ -248,10 +248,10 @@ def _lap(route: PatrolRoute, placed: pl.PlacementResult,
 
 
 def _move_supports(mission: Mission, validity: Validity, a: FloatArray, b: FloatArray,
-                   gen: np.random.Generator, deadline: float, algorithm: str, tick: Tick
+                   gen: np.random.Generator, budget: Budget, algorithm: str, tick: Tick
                    ) -> tuple[FloatArray, Validity]:
     """A valid path of formations from a to b moving the robots that differ (RRT if needed)."""
-    from commsnav.core.planner import _plan_path  # the goal planner's RRT stage
+    from commsnav.core.planner.pipeline import plan_path  # the goal planner's RRT stage
 
     moving = tuple(i for i in mission.mobile if np.linalg.norm(b[i] - a[i]) > 1e-9)
     v = Validity(mission, solver=validity.solver, movers=moving or None)
@@ -261,12 +261,12 @@ def _move_supports(mission: Mission, validity: Validity, a: FloatArray, b: Float
         return np.stack([a, b]), v
     radii = v.radius
     team = rrt.team_chart(mission.map, a, moving, radii, b[list(moving)])
-    path = _plan_path(v, team, a, b[None], algorithm, gen, deadline, lambda: tick("rrt"))
+    path = plan_path(v, team, a, b[None], algorithm, gen, budget, lambda: tick("rrt"))
     if np.linalg.norm(path[-1] - b) > 1e-9:  # the chart's image of the station
         if not v.motion_ok(path[-1], b):
             raise PlanningError("patrol: a support robot cannot reach its station exactly")
         path = np.concatenate([path, b[None]])
-    from commsnav.core.planner import SHORTCUT_ATTEMPTS
+    from commsnav.core.planner.pipeline import SHORTCUT_ATTEMPTS
 
     return rrt.shortcut(path, v, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("rrt")), v
 

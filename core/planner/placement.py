@@ -34,7 +34,6 @@ travel is a local optimum, not a proven one.
 from __future__ import annotations
 
 import itertools
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +42,7 @@ import shapely
 from scipy.optimize import linear_sum_assignment
 from shapely.ops import nearest_points
 
+from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.patrol_route import PATH_TOL, PatrolRoute, geodesic_distances
 from commsnav.core.planner.rrt import TeamChart
 from commsnav.core.planner.validity import Validity
@@ -170,12 +170,12 @@ class PlacementSearch:
 
     Attributes:
         evaluations: feasibility evaluations so far.
-        deadline: ``time.monotonic()`` after which an ascent gives up (no placement found).
-        finish_by: ``time.monotonic()`` after which a descent stops improving.
+        budget: after its deadline an ascent gives up (no placement found).
+        finish_by: after this budget's deadline a descent stops improving.
     """
 
     def __init__(self, validity: Validity, route: PatrolRoute, support: tuple[int, ...],
-                 candidates: FloatArray, deadline: float) -> None:
+                 candidates: FloatArray, budget: Budget) -> None:
         """Precompute what every evaluation shares.
 
         Args:
@@ -183,11 +183,11 @@ class PlacementSearch:
             route: the patrol route and its samples.
             support: indices of the support robots.
             candidates: (C, 2) candidate stations.
-            deadline: ``time.monotonic()`` after which searches stop improving.
+            budget: the time budget after which searches stop improving.
         """
         mission = validity.mission
         self.v, self.route, self.support, self.cand = validity, route, support, candidates
-        self.deadline = self.finish_by = deadline
+        self.budget = self.finish_by = budget
         self.base = mission.starts.copy()
         radius = np.array([r.radius for r in mission.spec.robots])
         sep = max(mission.spec.planner.safe_distance, 2 * float(radius[list(support)].max()))
@@ -353,7 +353,7 @@ class PlacementSearch:
             return float(self.slacks(self.cand[list(choice)], at).min())
 
         best = max(seeds, key=lambda c: low(c, coarse))
-        while not (late := time.monotonic() > self.deadline):
+        while not (late := self.budget.expired("placement")):
             s = self.slacks(self.cand[list(best)], coarse)
             if s.min() >= self.v.margin and self.serves(best, idx, coarse):
                 return self._assign(best, travel)
@@ -381,7 +381,7 @@ class PlacementSearch:
                  travel: FloatArray) -> tuple[int, ...]:
         """Move stations to cheaper candidates while the placement stays feasible."""
         improved = True
-        while improved and time.monotonic() < self.finish_by:
+        while improved and not self.finish_by.expired("placement"):
             improved = False
             for slot in np.argsort(-travel[np.arange(len(choice)), list(choice)]):
                 here = travel[slot, choice[slot]]
@@ -391,6 +391,6 @@ class PlacementSearch:
                     if self.serves(trial, idx, coarse):
                         choice, improved = self._assign(trial, travel), True
                         break
-                if improved or time.monotonic() > self.finish_by:
+                if improved or self.finish_by.expired("placement"):
                     break
         return choice

@@ -93,6 +93,9 @@ class PlanStatistics(_Frozen):
                                    "(tree certificate, warm start).")
     path_length: float = Field(ge=0.0, description="Distance travelled by all robots, m.")
     raw_path_length: float = Field(ge=0.0, description="The same before shortcutting, m.")
+    deadline_stages: list[str] = Field(
+        default_factory=list, description="Stages that stopped on their deadline (goal, "
+        "placement, rrt, shortcut); empty means the plan depends only on mission and seed.")
 
 
 class PlanStations(_Frozen):

@@ -14,7 +14,6 @@ caller's numpy generator, and OMPL's log is kept at WARN so nothing reaches stdo
 
 from __future__ import annotations
 
-import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,6 +24,7 @@ import numpy.typing as npt
 
 from commsnav.core.errors import PlanningError
 from commsnav.core.maps import Map
+from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.chart import (
     CHART_TOL,
     OPEN_FILL,
@@ -142,7 +142,7 @@ def seed_ompl(seed: int) -> None:
 
 
 def plan_states(team: TeamChart, validity: Validity, start: FloatArray, goals: FloatArray,
-                algorithm: str, seed: int, deadline: float, step: float,
+                algorithm: str, seed: int, budget: Budget, step: float,
                 tick: Callable[[], None] | None = None) -> FloatArray:
     """Plan from a start state to one of the goal states with OMPL.
 
@@ -153,7 +153,7 @@ def plan_states(team: TeamChart, validity: Validity, start: FloatArray, goals: F
         goals: (G, 2M) goal states.
         algorithm: ``rrtconnect`` or ``rrtstar``.
         seed: OMPL seed.
-        deadline: ``time.monotonic()`` at which planning gives up.
+        budget: planning gives up at its deadline (stage ``rrt``).
         step: the planner's range (longest extension), in chart units.
         tick: called from the checkers (progress reporting).
 
@@ -161,41 +161,58 @@ def plan_states(team: TeamChart, validity: Validity, start: FloatArray, goals: F
         (P, 2M) states of the path, start first.
 
     Raises:
-        PlanningError: no exact solution before the deadline.
+        SearchExhausted: no exact solution before the deadline (with the states searched).
+        KeyboardInterrupt: Ctrl-C, re-raised once OMPL has stopped (within one callback).
     """
     errors: list[BaseException] = []
-    states, stats = _solve(team, validity, start, goals, algorithm, seed, deadline, step, tick,
-                           errors)
+    states, stats, tree = _solve(team, validity, start, goals, algorithm, seed, budget, step,
+                                 tick, errors)
     if errors:  # raised here, once every OMPL object is gone (nanobind leaks otherwise)
         raise errors[0]
     if states is None:
-        raise PlanningError(
+        raise SearchExhausted(
             f"no plan found within the time limit ({stats[0]} motions checked, {stats[1]} "
-            "routing checks); try a longer --time-limit"
-        )
+            "routing checks); try a longer --time-limit", tree)
     return states
 
 
-def _guard(fn: Callable[..., bool], errors: list[BaseException]) -> Callable[..., bool]:
-    """Wrap a callback: an exception is kept (without the frames holding OMPL objects)."""
+class SearchExhausted(PlanningError):
+    """The RRT stopped at its deadline without a solution.
+
+    Attributes:
+        tree: (V, 2M) the states of the search trees (valid formations reached).
+    """
+
+    def __init__(self, message: str, tree: FloatArray) -> None:
+        super().__init__(message)
+        self.tree = tree
+
+
+def _guard(fn: Callable[..., bool], errors: list[BaseException], failed: bool = False
+           ) -> Callable[..., bool]:
+    """Wrap a callback: an exception is kept (without the frames holding OMPL objects).
+
+    Once an exception is kept the callback answers ``failed`` without running: False for a
+    validity check (reject), True for the termination condition (stop now).
+    """
 
     def wrapped(*args: Any) -> bool:
         if errors:
-            return False
+            return failed
         try:
             return fn(*args)
         except BaseException as exc:  # noqa: BLE001 - re-raised by plan_states
             exc.add_note("".join(traceback.format_exception(exc)))
             errors.append(exc.with_traceback(None))
-            return False
+            return failed
 
     return wrapped
 
 
 def _solve(team: TeamChart, validity: Validity, start: FloatArray, goals: FloatArray,
-           algorithm: str, seed: int, deadline: float, step: float,
+           algorithm: str, seed: int, budget: Budget, step: float,
            tick: Callable[[], None] | None, errors: list[BaseException]
-           ) -> tuple[FloatArray | None, tuple[int, int]]:
+           ) -> tuple[FloatArray | None, tuple[int, int], FloatArray]:
     import ompl.base as ob
     import ompl.geometric as og
 
@@ -244,19 +261,25 @@ def _solve(team: TeamChart, validity: Validity, start: FloatArray, goals: FloatA
     first = [-1]  # RRT* iteration at which a first solution existed
 
     def stop() -> bool:
-        if errors or time.monotonic() > deadline:
+        if errors or budget.expired("rrt"):
             return True
         if algorithm != "rrtstar" or not np.isfinite(planner.bestCost().value()):
             return False
         first[0] = planner.numIterations() if first[0] < 0 else first[0]
         return bool(planner.numIterations() - first[0] >= RRTSTAR_EXTRA_ITERATIONS)
 
-    planner.solve(ob.PlannerTerminationCondition(_guard(stop, errors)))
+    planner.solve(ob.PlannerTerminationCondition(_guard(stop, errors, failed=True)))
     counts = (validity.stats.motions, validity.solver.stats.checks)
-    if errors or not pdef.hasExactSolution():
-        return None, counts
+    if errors:
+        return None, counts, np.zeros((0, dim))
+    if not pdef.hasExactSolution():
+        data = ob.PlannerData(si)
+        planner.getPlannerData(data)
+        tree = [vec(data.getVertex(k).getState()) for k in range(data.numVertices())]
+        return None, counts, np.stack(tree) if tree else np.zeros((0, dim))
     path = pdef.getSolutionPath()
-    return np.stack([vec(path.getState(k)) for k in range(path.getStateCount())]), counts
+    return np.stack([vec(path.getState(k)) for k in range(path.getStateCount())]), counts, \
+        np.zeros((0, dim))
 
 
 def _motion_validator(ob: Any, si: Any, fn: Callable[[Any, Any], bool]) -> Any:
@@ -299,20 +322,20 @@ def densify(path: FloatArray, resolution: float, spacing: float = SHORTCUT_SPACI
 
 
 def shortcut(path: FloatArray, validity: Validity, rng: np.random.Generator,
-             attempts: int, budget: float = 0.0, tick: Callable[[], None] | None = None
-             ) -> FloatArray:
+             attempts: int, extra: Budget | None = None,
+             tick: Callable[[], None] | None = None) -> FloatArray:
     """Shorten a valid path of formations (P, N, 2); every segment it keeps is valid.
 
     Random shortcuts i -> j replace the formations between them when the straight motion is
     valid, which never lengthens any robot's path. ``attempts`` tries always run (so the
-    result depends only on the seed); with ``budget`` > 0 seconds more tries follow until
-    the budget is spent or 2 * P tries in a row fail.
+    result depends only on the seed); with an ``extra`` budget more tries follow until it is
+    spent (stage ``shortcut``) or 2 * P tries in a row fail.
     """
     pts = list(densify(path, validity.resolution))
-    end = time.monotonic() + budget
     done, failed = 0, 0
     while len(pts) > 2:
-        if done >= attempts and (budget <= 0 or time.monotonic() > end or failed > 2 * len(pts)):
+        if done >= attempts and (extra is None or failed > 2 * len(pts)
+                                 or extra.expired("shortcut")):
             break
         done += 1
         i, j = sorted(int(x) for x in rng.choice(len(pts), size=2, replace=False))

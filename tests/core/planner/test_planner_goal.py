@@ -9,9 +9,9 @@ import pytest
 import yaml
 
 from commsnav.core.loader import load_mission
-from commsnav.core.planner import _roots
+from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.goal import find_goal_formations, shortest_path
-from commsnav.core.planner.rrt import team_chart
+from commsnav.core.planner.routes import robot_regions
 from commsnav.core.planner.validity import Validity
 from commsnav.core.routing_oracle import solve_cvxpy
 from commsnav.core.team import routing_spec
@@ -21,8 +21,8 @@ from commsnav.core.team import routing_spec
 def corner():
     mission = load_mission("levine-corner")
     v = Validity(mission)
-    team = team_chart(mission.map, mission.starts, mission.mobile, v.radius, _roots(mission))
-    return mission, v, team
+    regions = robot_regions(mission.map, mission.starts, mission.mobile, v.radius)
+    return mission, v, regions
 
 
 def test_shortest_path_bends_at_the_inner_corner(corner):
@@ -36,9 +36,9 @@ def test_shortest_path_bends_at_the_inner_corner(corner):
 
 
 def test_levine_goal_formation(corner):
-    mission, v, team = corner
+    mission, v, regions = corner
     t0 = time.monotonic()
-    found = find_goal_formations(v, team, time.monotonic() + 10.0)
+    found = find_goal_formations(v, regions, Budget(10.0))
     assert time.monotonic() - t0 < 2.0
     best = found.formations[0]
     goal = np.array(mission.point("goal"))
@@ -50,7 +50,7 @@ def test_levine_goal_formation(corner):
     assert oracle.slack == pytest.approx(found.slack, abs=1e-4)
     relays = best[[mission.index(r) for r in ("support1", "support2", "support3")]]
     assert np.min(np.linalg.norm(relays - [23.0, 2.0], axis=1)) < 1.0  # one hugs the corner
-    assert found.states.shape == (len(found.formations), 2 * len(found.movers))
+    assert found.formations.shape[1:] == (len(mission.ids), 2)
     assert v.formation_ok(best)
 
 
@@ -68,8 +68,8 @@ def test_only_the_relays_needed_move(tmp_path):
     }))
     mission = load_mission(tmp_path / "m.yaml")
     v = Validity(mission)
-    team = team_chart(mission.map, mission.starts, mission.mobile, v.radius, _roots(mission))
-    found = find_goal_formations(v, team, time.monotonic() + 10.0)
+    regions = robot_regions(mission.map, mission.starts, mission.mobile, v.radius)
+    found = find_goal_formations(v, regions, Budget(10.0))
     assert mission.index("sensing") in found.movers
     assert len(found.movers) <= 3  # 14 m needs at most one relay (+ one spare)
     idle = [i for i in mission.mobile if i not in found.movers]
