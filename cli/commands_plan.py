@@ -42,11 +42,13 @@ def plan(
     output: Annotated[Path, typer.Option("-o", "--output", help="Plan file to write.")] = Path(
         "plan.json"
     ),
-    seed: Annotated[int, typer.Option("--seed", help="Planner seed: same seed, same plan.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Planner seed. The same mission and seed "
+                                      "give the same plan whenever no stage stopped on its "
+                                      "deadline (statistics.deadline_stages is empty).")] = 0,
     time_limit: Annotated[
         float | None,
-        typer.Option("--time-limit", min=0.01, help="Seconds for the whole plan "
-                     "(default: the mission's planner.time_limit)."),
+        typer.Option("--time-limit", min=0.01, max=86400.0, help="Seconds for the whole plan, "
+                     "at most a day (default: the mission's planner.time_limit)."),
     ] = None,
     algorithm: Annotated[
         Literal["rrtconnect", "rrtstar"] | None,
@@ -62,8 +64,13 @@ def plan(
     """Plan a mission: RRT over the team's formations with robust routing at every step.
 
     Writes timed waypoints with the routing (alpha, slack) at each to the plan file (see
-    docs/plan-format.md). Exits 2 on a bad mission, 3 when the start or goal cannot carry
-    the flows (naming flow, robot and shortfall) or no plan is found in time.
+    docs/plan-format.md). Exits 2 on a bad mission, 3 when a goal cannot be reached (naming
+    robot and goal), when the start or every goal formation cannot carry the flows (naming
+    flow, robot, shortfall and the best slack found) or when no plan is found in time (saying
+    how far the search got and what to try). Same seed, same plan: a stage that stops on its
+    deadline (a short --time-limit, planner.simplify_time) depends on the machine's speed,
+    so the plan is reproducible from its seed exactly when statistics.deadline_stages is
+    empty. Ctrl-C stops planning within a second.
     """
     loaded = load_mission(mission)
     if as_json:
@@ -149,6 +156,7 @@ def _print_summary(info: dict[str, Any]) -> None:
         ("routing checks / SOCP solves", f"{s['routing_checks']} / {s['routing_solves']}"),
         ("cheap rejections / acceptances", f"{s['cheap_rejections']} / {s['cheap_acceptances']}"),
         ("path length, all robots (m)", f"{s['raw_path_length']:.1f} -> {s['path_length']:.1f}"),
+        ("stages stopped on their deadline", ", ".join(s["deadline_stages"]) or "none"),
     ]
     for name, value in rows:
         table.add_row(name, value)
