@@ -63,7 +63,8 @@ class PlanSettings(_Frozen):
     """Planner settings the plan was made with."""
 
     algorithm: Literal["rrtconnect", "rrtstar"]
-    seed: int = Field(description="Seed of the planner's generator: same seed, same plan.")
+    seed: int = Field(description="Seed of the planner's generator: same seed, same plan "
+                      "when statistics.deadline_stages is empty.")
     time_limit: float = Field(gt=0.0, description="Seconds allowed for the whole plan.")
     margin: float = Field(description="Required routing slack s at every checked formation.")
     confidence: float = Field(description="Confidence the routing was solved with (eq. 4).")
