@@ -133,3 +133,23 @@ def test_console_script_is_quiet_and_leak_free(tmp_path):
     assert done.returncode == 0, done.stderr
     json.loads(done.stdout)
     assert "leaked" not in done.stderr and done.stderr.strip() == ""
+
+
+def test_unreachable_goal_exits_3_naming_robot_and_goal(run_cli, tmp_path):
+    root = tmp_path / "m"
+    root.mkdir()
+    (root / "room.yaml").write_text(yaml.safe_dump(
+        {"name": "two", "free": [[0.0, 0.0, 10.0, 6.0], [11.0, 0.0, 20.0, 6.0]],
+         "locations": {"goal": [15.0, 3.0]}}))
+    (root / "mission.yaml").write_text(yaml.safe_dump({
+        "name": "cut-off", "map": "room.yaml",
+        "robots": [{"id": "ap", "role": "access_point", "start": [1.0, 3.0]},
+                   {"id": "sensing", "role": "sensing", "start": [2.5, 3.0]}],
+        "flows": [{"source": "sensing", "destination": "ap", "a_min": 0.5}],
+        "task": {"goals": [{"robot": "sensing", "at": "goal"}]},
+        "channel": {"model": "fink", "l0_dbm": -43.0, "variance": "saturating"}}))
+    result = run_cli("plan", root / "mission.yaml", "-o", tmp_path / "p.json")
+    assert result.code == 3
+    assert "robot sensing cannot reach its goal 'goal'" in result.err
+    assert not (tmp_path / "p.json").exists()
+

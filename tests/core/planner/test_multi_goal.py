@@ -139,3 +139,24 @@ def test_unknown_algorithm_and_absurd_resolution_are_mission_errors(tmp_path):
     with pytest.raises(MissionError) as info:
         plan_mission(load_mission(path))
     assert info.value.key_path == "planner.resolution"
+
+
+def test_ctrl_c_inside_the_rrt_stops_it(tmp_path):
+    """KeyboardInterrupt raised in an OMPL callback ends the search (it once ran to the limit)."""
+    path = write(tmp_path, TEE, {"east": [17.0, 1.0], "top": [9.0, 10.0]}, TEE_ROBOTS,
+                 [("a", "east"), ("b", "top")])
+    now, seen = [0.0], []
+
+    def clock() -> float:
+        now[0] += 0.01
+        return now[0]
+
+    def progress(p) -> None:
+        seen.append(p.stage)
+        if seen.count("rrt") == 2:  # the first is the stage's start, the second from OMPL
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        plan_mission(load_mission(path), seed=0, time_limit=1000.0, clock=clock,
+                     progress=progress)
+    assert now[0] < 100.0  # stopped at once, not at the (fake) time limit
