@@ -30,7 +30,7 @@ from plan_oracle import oracle_check  # noqa: E402
 from suite import instance  # noqa: E402
 
 from commsnav.core.errors import CommsnavError  # noqa: E402
-from commsnav.core.loader import load_mission  # noqa: E402
+from commsnav.core.mission.loader import load_mission  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
 
 

@@ -1,6 +1,6 @@
 """The map: free space, walls for line-of-sight tests, named locations.
 
-Two sources give one :class:`Map` (the file reading lives in :mod:`commsnav.core.loader`):
+Two sources give one :class:`Map` (the file reading lives in :mod:`commsnav.core.mission.loader`):
 
 * a polygon description (``free`` regions unioned, ``obstacles`` and thin ``walls`` removed);
 * a ROS map_server occupancy grid (an image of cells with a resolution and origin).
@@ -23,7 +23,7 @@ from shapely import affinity
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-FloatArray = npt.NDArray[np.float64]
+from commsnav.core.arrays import FloatArray
 
 THIN_WALL_THICKNESS = 0.05  # metres removed from free space around a thin wall
 

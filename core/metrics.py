@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-
+from commsnav.core.arrays import FloatArray
 
 RATE_TOLERANCE = 1e-5  # the log keeps 5 decimals: a rate this close to a_min meets it
 
@@ -76,10 +75,10 @@ def flow_statistics(
 
 
 def path_length(xy: FloatArray) -> float:
-    """Distance travelled along a sampled trajectory (M, 2)."""
+    """Distance travelled along a sampled trajectory (M, 2), or by a team along (M, N, 2)."""
     if len(xy) < 2:
         return 0.0
-    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=-1).sum())
 
 
 def cumulative_distance(xy: FloatArray) -> FloatArray:
@@ -223,7 +222,7 @@ def true_intervals(t: FloatArray, flag: npt.NDArray[np.bool_]) -> list[tuple[flo
 def patrol_visits(xy: FloatArray, points: FloatArray, tolerance: FloatArray | float) -> list[tuple[int, int]]:
     """When a patrolling robot visits each point of its sequence, in order.
 
-    The simulator's rule (``commsnav.core.sim.task``): the robot heads for the next point of
+    The simulator's rule (``commsnav.core.mission.task``): the robot heads for the next point of
     the sequence, which counts as visited at the first sample within its tolerance; then the
     one after it, cyclically.
 

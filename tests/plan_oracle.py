@@ -2,7 +2,7 @@
 
 It shares nothing with :mod:`commsnav.core.planner.validity`: geometry with plain shapely
 distances and containment, robot separation by dense sampling, and the routing with the
-cvxpy statement of :mod:`commsnav.core.routing_oracle` (not the Clarabel hot path), at every
+cvxpy statement of :mod:`commsnav.core.routing.oracle` (not the Clarabel hot path), at every
 waypoint and every ``resolution`` metres of the fastest robot along every motion.
 """
 
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner import Plan
-from commsnav.core.routing_oracle import DppRoutingSolver, solve_cvxpy
-from commsnav.core.team import routing_spec
+from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
 
 TOL = 1e-6
 

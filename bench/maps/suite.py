@@ -35,9 +35,9 @@ from buildings import (  # noqa: E402
     tree_paths,
 )
 
-from commsnav.core.loader import load_mission  # noqa: E402
-from commsnav.core.routing_oracle import solve_cvxpy  # noqa: E402
-from commsnav.core.team import routing_spec  # noqa: E402
+from commsnav.core.mission.loader import load_mission  # noqa: E402
+from commsnav.core.mission.team import routing_spec  # noqa: E402
+from commsnav.core.routing.oracle import solve_cvxpy  # noqa: E402
 
 PATROL_EVERY = 5  # every fifth instance is a patrol
 RADIUS = 0.23
@@ -47,7 +47,7 @@ def confirm(mission_path: Path, witness: list[list[list[float]]]) -> float:
     """The lowest routing slack of the witness formations; -inf if one breaks the geometry.
 
     Independent of the planner: plain shapely distances for the discs and separations, the
-    cvxpy statement of the routing (core.routing_oracle), the goals' tolerance.
+    cvxpy statement of the routing (core.routing.oracle), the goals' tolerance.
     """
     mission = load_mission(mission_path)
     spec = mission.spec

@@ -26,15 +26,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from shapely.geometry import MultiPoint, Point
 from shapely.geometry.base import BaseGeometry
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from commsnav.core.arrays import FloatArray, IntArray
 
 CHART_TOL = 0.01  # m; the chart keeps this much more clearance than validity needs
 BOUNDARY_STEP = 0.2  # m; boundary sampling of the Voronoi skeleton

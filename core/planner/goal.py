@@ -21,8 +21,8 @@ planner's choice. The search (random sampling cost 2.6-3.3 s in the prototype, f
    stay where they start, so the RRT moves only the robots that have to move.
 
 Every evaluated robot position is snapped into the robot's region (:mod:`.routes`), so it
-is in free space and reachable by construction; the validity checker still checks it. The result is a handful of valid goal formations, best
-first, that OMPL's ``GoalStates`` can sample (RRTConnect and RRT* both use it).
+is in free space and reachable by construction; the validity checker still checks it. The
+result is a handful of valid goal formations, best first, that OMPL's ``GoalStates`` can sample (RRTConnect and RRT* both use it).
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
@@ -40,12 +39,11 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
-
-FloatArray = npt.NDArray[np.float64]
 
 _MIN_STEP = 0.1  # m; the compass search stops below this step
 _CORNER_MERGE = 0.6  # m; path vertices closer than this are one corner
@@ -264,7 +262,8 @@ def flow_tree(validity: Validity, base: FloatArray, region: BaseGeometry,
     if not terms:  # every flow has a free end: relays between a static robot and the goals
         static = [i for i in range(len(base)) if i not in validity.mission.mobile]
         return [shortest_path(region, base[static[0]], base[validity.mission.mobile[0]])]
-    joined, branches = [terms[0]], []
+    joined = [terms[0]]
+    branches: list[FloatArray] = []
     todo = [t for t in terms[1:] if np.linalg.norm(base[t] - base[terms[0]]) > 1e-9]
     while todo:
         pairs = [(t, shortest_path(region, base[u], base[t])) for t in todo for u in joined]

@@ -29,8 +29,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.mission import Mission
 from commsnav.core.planner import placement as pl
@@ -40,7 +40,6 @@ from commsnav.core.planner.patrol_route import PatrolRoute, patrol_route
 from commsnav.core.planner.plan import PlanLeg, PlanPatrol, PlanStations
 from commsnav.core.planner.validity import Validity, infeasible_error
 
-FloatArray = npt.NDArray[np.float64]
 Tick = Callable[[str], None]
 
 PLACEMENT_SHARE = 0.5  # the placement may use this share of the time limit

@@ -37,19 +37,16 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.optimize import linear_sum_assignment
 from shapely.ops import nearest_points
 
+from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.patrol_route import PATH_TOL, PatrolRoute, geodesic_distances
 from commsnav.core.planner.rrt import TeamChart
 from commsnav.core.planner.validity import Validity
-from commsnav.core.routing_checks import feasible_batch
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from commsnav.core.routing.solver import feasible_batch
 
 CANDIDATE_SPACING = 0.5  # m
 PATH_GAP = 0.02  # m kept beyond safe_distance from the route and the static robots

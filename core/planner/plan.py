@@ -11,12 +11,10 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import DataError
-
-FloatArray = npt.NDArray[np.float64]
 
 PLAN_FORMAT = "commsnav-plan"
 PLAN_VERSION = 1

@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -27,6 +26,7 @@ from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.maps import Map
 from commsnav.core.mission import Mission
@@ -41,8 +41,6 @@ from commsnav.core.planner.chart import (
     region_of,
 )
 from commsnav.core.planner.rrt import TeamChart
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(eq=False)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.maps import Map
 from commsnav.core.planner.budget import Budget
@@ -38,7 +38,6 @@ from commsnav.core.planner.chart import (
 )
 from commsnav.core.planner.validity import Validity, motion_fractions
 
-FloatArray = npt.NDArray[np.float64]
 Tick = Callable[[], None]
 
 RRTSTAR_EXTRA_ITERATIONS = 100  # RRT* keeps improving this many iterations after a solution

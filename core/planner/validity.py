@@ -27,12 +27,11 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
-from commsnav.core.routing import RoutingResult, RoutingSolver, RoutingSpec
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from commsnav.core.routing import RoutingResult, RoutingSpec
+from commsnav.core.routing.solver import RoutingSolver
 
 
 def motion_fractions(a: FloatArray, b: FloatArray, resolution: float) -> FloatArray:
@@ -54,7 +53,7 @@ def motion_fractions(a: FloatArray, b: FloatArray, resolution: float) -> FloatAr
 
 def routing_spec_of(mission: Mission) -> RoutingSpec:
     """The mission's routing spec (index-based flows)."""
-    from commsnav.core.team import routing_spec
+    from commsnav.core.mission.team import routing_spec
 
     return routing_spec(mission)
 

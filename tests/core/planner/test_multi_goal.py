@@ -13,7 +13,7 @@ import yaml
 from plan_oracle import oracle_check
 
 from commsnav.core.errors import InfeasibleError, MissionError, PlanningError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import Budget, plan_mission
 
 CHANNEL = {"model": "fink", "l0_dbm": -43.0, "path_loss_exponent": 2.52, "noise_dbm": -70.0,

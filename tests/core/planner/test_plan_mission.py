@@ -2,7 +2,7 @@
 
 The oracle shares nothing with :mod:`commsnav.core.planner.validity`: geometry with plain
 shapely distances and containment, robot separation by dense sampling, and the routing with
-the cvxpy statement of :mod:`commsnav.core.routing_oracle` (not the Clarabel hot path).
+the cvxpy statement of :mod:`commsnav.core.routing.oracle` (not the Clarabel hot path).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import yaml
 from plan_oracle import oracle_check
 
 from commsnav.core.errors import InfeasibleError, PlanningError
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 
 
@@ -142,7 +142,7 @@ def test_simplify_time_never_lengthens_the_path(corner):
 
 
 def test_planning_prints_nothing_and_leaks_nothing(tmp_path):
-    code = ("from commsnav.core.loader import load_mission\n"
+    code = ("from commsnav.core.mission.loader import load_mission\n"
             "from commsnav.core.planner import plan_mission\n"
             "plan_mission(load_mission('levine-corner'), seed=0)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -5,11 +5,11 @@ from __future__ import annotations
 import sys
 
 import pytest
-from helpers import ROOT
 from plan_oracle import oracle_check
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
+from helpers import ROOT
 
 sys.path.insert(0, str(ROOT / "bench" / "maps"))
 suite = pytest.importorskip("suite")

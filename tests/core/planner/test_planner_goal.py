@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from commsnav.core.loader import load_mission
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.goal import find_goal_formations, shortest_path
 from commsnav.core.planner.routes import robot_regions
 from commsnav.core.planner.validity import Validity
-from commsnav.core.routing_oracle import solve_cvxpy
-from commsnav.core.team import routing_spec
+from commsnav.core.routing.oracle import solve_cvxpy
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import yaml
 
-from commsnav.core.loader import load_mission
+from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.metrics import flow_statistics
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.task import resolve_task, start_progress, update_progress
 from commsnav.core.patrol_metrics import below_summary, time_below_near
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import simulate
-from commsnav.core.sim.systems import Waypoints, make_team
-from commsnav.core.sim.task import resolve_task, start_progress, update_progress
+from commsnav.core.sim.runner import run_to_end, simulate
+from commsnav.core.sim.systems import make_team
 from helpers import ROOT
 
 
@@ -26,19 +27,14 @@ def two_laps(tmp_path_factory):
     path.write_text(yaml.safe_dump(data))
     mission = load_mission(path)
     plan = plan_mission(mission, seed=0)
-    return mission, Waypoints(plan.times_array(), plan.formations_array(), plan.alpha_array())
+    return mission, WaypointSchedule.from_plan(plan)
 
 
 def test_hybrid_completes_a_two_lap_patrol(two_laps):
     mission, wp = two_laps
-    gen = simulate(mission, make_team("hybrid", mission, wp), np.random.default_rng(0))
     ticks = []
-    while True:
-        try:
-            ticks.append(next(gen))
-        except StopIteration as stop:
-            out = stop.value
-            break
+    team = make_team("hybrid", mission, wp)
+    out = run_to_end(simulate(mission, team, np.random.default_rng(0)), ticks.append)
     task = resolve_task(mission)
     progress = start_progress(task)
     for tick in ticks:  # the task's own progress rule, replayed on the logged positions

@@ -17,7 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
-from commsnav.cli.common import to_jsonable
+from commsnav.runlog.files import to_jsonable
 
 BASE_COLUMNS = ("t", "robot", "role", "x", "y", "waypoint", "speed", "stalled", "failed")
 ROUTE_COLUMNS = ("t", "flow", "source", "target", "alpha")
@@ -35,7 +35,7 @@ def columns(flow_labels: Sequence[str]) -> list[str]:
 def versions() -> dict[str, str]:
     """Versions of commsnav and the libraries that shape results."""
     out = {"python": platform.python_version()}
-    for pkg in ("commsnav", "numpy", "scipy", "cvxpy", "clarabel", "ompl", "shapely"):
+    for pkg in ("commsnav", "numpy", "scipy", "clarabel", "ompl", "shapely"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:

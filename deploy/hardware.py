@@ -15,24 +15,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import numpy.typing as npt
-
-from commsnav.cli.agent import Agent, StaticBase
+from commsnav.core.arrays import FloatArray
+from commsnav.core.control.codec import team_tag
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
+from commsnav.deploy.agent import Agent, StaticBase
 from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, centre_pose
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError
 from commsnav.drivers.localisation import OdometryPose, PoseSource, UdpPose
-from commsnav.drivers.messages_codec import team_tag
 from commsnav.drivers.radio import XBeeRadio
 
 if TYPE_CHECKING:  # the testbed is only imported for dry runs and tests
     from commsnav.drivers.testbed import EmulatedRoboClaw, EmulatedXBee
 
-FloatArray = npt.NDArray[np.float64]
 
 
 def parse_pose(spec: str) -> tuple[str, int | None]:
