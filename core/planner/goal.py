@@ -14,15 +14,16 @@ planner's choice. The search (random sampling cost 2.6-3.3 s in the prototype, f
    support robots are assigned to slots by the smallest total squared distance from their
    starts;
 3. a compass search over the relays' arc-length positions on the branches, maximising the
-   routing slack s, then a small 2-D polish (sensing robots may move within their
-   tolerance);
+   routing slack s, then a small 2-D polish of the relays (sensing robots stay at their
+   goals, where the controller's waypoint tolerance is all the error left);
 4. the fewest relays that reach the margin, plus ``RELAY_SPARE``, are used (found with
    the same search, stopping at the first feasible formation); the other support robots
    stay where they start, so the RRT moves only the robots that have to move.
 
 Every evaluated robot position is snapped into the robot's region (:mod:`.routes`), so it
 is in free space and reachable by construction; the validity checker still checks it. The
-result is a handful of valid goal formations, best first, that OMPL's ``GoalStates`` can sample (RRTConnect and RRT* both use it).
+result is a handful of valid goal formations, best first, that OMPL's ``GoalStates`` can
+sample (RRTConnect and RRT* both use it).
 """
 
 from __future__ import annotations
@@ -219,7 +220,10 @@ def find_goal_formations(validity: Validity, regions: Regions, budget: Budget, c
     tried = search(use, np.inf)
     best_slack, best, owner = tried[0]
     movers = sorted([*goals, *owner])
-    best, best_slack = _polish(evaluate, regions, best, best_slack, goals, movers, budget)
+    # goal robots stay where they were snapped (at the goal, unless a wall is closer): the
+    # controller stops within delta of the last waypoint, and any offset adds to that
+    keep = {i: (p, float(np.linalg.norm(best[i] - p)) + 1e-9) for i, (p, _) in goals.items()}
+    best, best_slack = _polish(evaluate, regions, best, best_slack, keep, movers, budget)
     if best_slack < validity.margin:
         late = ", search cut short by the time limit" if "goal" in budget.hits else ""
         err = infeasible_error(validity, "goal formation", validity.route(best))
@@ -351,7 +355,10 @@ def _compass(f: Callable[[FloatArray], float], x0: FloatArray, upper: FloatArray
 def _polish(evaluate: Callable[[FloatArray], float], regions: Regions, f0: FloatArray,
             s0: float, goals: dict[int, tuple[FloatArray, float]], movers: list[int],
             budget: Budget) -> tuple[FloatArray, float]:
-    """Small 2-D compass moves of the moving robots (kept in their regions)."""
+    """Small 2-D compass moves of the moving robots (kept in their regions).
+
+    A goal robot stays within ``goals[i][1]`` of its goal ``goals[i][0]``.
+    """
     best, best_s = f0, s0
     step = 0.4
     while step >= _MIN_STEP and not budget.expired("goal"):
