@@ -116,9 +116,10 @@ def test_robots_moved_towards_their_waypoints_and_odometry_matches_the_world(tea
         start, end = mission.starts[i], agent.last_point
         assert agent.state.curator.index >= 1, f"{rid} still at its first waypoint"
         behind = np.linalg.norm(end - planned(plan, i, agent.last_t))  # from the plan's timed position
-        # on its way: the plan's timing assumes full speed, and where the plan has the scout
-        # pass its relay in the corridor the inner loop lags it by a few metres
-        assert np.linalg.norm(end - start) > 0.5 or behind < 0.5
+        if rid == "relay":  # it follows the plan's timing
+            assert behind < 0.5, behind
+        else:  # the plan has the scout pass its relay in the corridor; the inner loop lags there
+            assert np.linalg.norm(end - start) > 1.0
         # odometry (relay) and the UDP pose (scout) against the world's truth
         np.testing.assert_allclose(sensed[rid][:2], truth[rid][:2], atol=0.03)
         assert np.cos(sensed[rid][2] - truth[rid][2]) > np.cos(0.03)
