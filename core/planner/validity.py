@@ -27,13 +27,11 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
 from commsnav.core.routing import RoutingResult, RoutingSpec
 from commsnav.core.routing.solver import RoutingSolver
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 def motion_fractions(a: FloatArray, b: FloatArray, resolution: float) -> FloatArray:

@@ -16,12 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.planner.validity import Validity, motion_fractions
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
