@@ -96,7 +96,7 @@ def _mission_of(run: RunSet) -> Mission | None:
         if not source:
             continue
         try:
-            mission = load_mission(str(source))
+            mission = load_mission(str(source), meta.get("overrides") or None)  # a sweep point's values
         except CommsnavError as exc:
             errors.append(str(exc))
             continue

@@ -32,7 +32,8 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "time_to_goal": _mean_sd([o["time_to_goal"] for o in done if o["task_done"]]),
             "mean_rate": _mean_sd([f["mean_rate"] for f in flows]),
             "min_rate": _mean_sd([f["min_rate"] for f in flows]),
-            "worst_rate": min((f["min_rate"] for f in flows), default=float("nan")),
+            "worst_rate": min((f["min_rate"] for f in flows if f["min_rate"] is not None),  # None: no rate
+                              default=float("nan")),
             "time_below": _mean_sd([f["time_below"] for f in flows]),
             "fraction_above": _mean_sd([f["fraction_above"] for f in flows]),
             "collisions": sum(int(o["collisions"]) for o in done),

@@ -23,4 +23,6 @@ def test_bundled_data_ships():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     data = config["package-data"]
     assert "*.yaml" in data["commsnav.missions"] and "*.pgm" in data["commsnav.maps"]
+    assert "sweeps/*.yaml" in data["commsnav.missions"]  # bundled sweeps (missions/sweeps/)
+    assert list((ROOT / "missions" / "sweeps").glob("*.yaml"))
     assert "__init__.py" not in {p.name for p in ROOT.glob("*.py")}

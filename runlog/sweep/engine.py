@@ -170,6 +170,11 @@ class DaskEngine:
         """Submit ``fn(task)`` to the cluster."""
         return self._executor.submit(fn, task)
 
+    def addresses(self) -> list[str]:
+        """The scheduler's and the workers' addresses."""
+        info = self._client.scheduler_info()
+        return [str(info.get("address", "")), *sorted(info.get("workers", {}))]
+
     def lost(self, exc: BaseException) -> bool:
         """Dask replaces dead workers itself; a KilledWorker only fails its task."""
         return False

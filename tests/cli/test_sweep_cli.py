@@ -193,3 +193,22 @@ def test_schema_of_sweep_files(run_cli):
     assert result.code == 0
     schema = json.loads(result.out)
     assert {"mission", "parameters", "design", "systems", "trials", "seed"} <= set(schema["properties"])
+
+
+def test_a_point_reports_like_a_run_with_its_own_values(local_run, run_cli, tmp_path):
+    _, local = local_run
+    result = run_cli("report", local / "point-001", "-o", tmp_path / "point", "--json")
+    assert result.code == 0, result.err
+    info = json.loads(result.out)
+    assert not [n for n in info["notes"] if "changed since the run" in n]
+    assert info["summary"]["hybrid"]["a_min"] == [0.5]
+
+
+def test_trials_shorter_than_the_rate_window_have_no_rate_statistics(run_cli, tmp_path):
+    path = sweep_file(tmp_path, {**SMALL, "parameters": {"planner.margin": [0.05]}, "systems": ["hybrid"],
+                                 "trials": 1, "duration": 0.5})
+    result = run_cli("sweep", path, "-o", tmp_path / "out", "--json")
+    assert result.code == 0, result.err
+    row = pd.read_csv(tmp_path / "out" / "trials.csv").iloc[0]
+    assert row["status"] == "finished" and math.isnan(row["mean_rate_scout_ap"])
+    assert json.loads((tmp_path / "out" / "point-000" / "summary.json").read_text())["hybrid"]["trials"] == 1

@@ -45,3 +45,20 @@ def test_results_may_add_tasks_which_run_too():
 def test_a_bad_local_cluster_is_refused(text):
     with pytest.raises(EngineError, match="expected local:N"):
         parse_local(text)
+
+
+def test_on_a_local_dask_cluster_a_dying_task_is_retried_once_too(tmp_path):
+    from commsnav.runlog.sweep.engine import DaskEngine
+
+    engine = DaskEngine(cluster="local:2")
+    try:
+        addresses = engine.addresses()
+        tasks = [(n, None, None) for n in range(6)]
+        tasks[1] = (1, "always", None)
+        tasks[4] = (4, "once", str(tmp_path / "four"))
+        results, failures = run(engine, tasks)
+    finally:
+        engine.close(cancel=False)
+    assert addresses and all(a.startswith("tcp://127.0.0.1:") for a in addresses)  # loopback only
+    assert set(failures) == {1} and "KilledWorker" in failures[1]
+    assert results == {n: n * n for n in range(6) if n != 1}
