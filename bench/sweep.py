@@ -73,7 +73,8 @@ def on_engine(path: Path, engine: Engine) -> float:
 
 
 def engines() -> list[tuple[str, int, object]]:
-    return [("1 local process", 1, lambda: LocalEngine(1)), ("2 local processes", 2, lambda: LocalEngine(2)),
+    return [("1 local process", 1, lambda: LocalEngine(1)),
+            ("2 local processes", 2, lambda: LocalEngine(2)),
             ("Dask local:2", 2, lambda: DaskEngine(cluster="local:2"))]
 
 
@@ -123,7 +124,8 @@ def main() -> None:
         for _ in range(rounds):
             store.save_trial(sweep.points[0], result)
         write = (time.perf_counter() - t0) / rounds
-    print(f"writing its files: {1000 * write:.1f} ms; task pickled {len(pickle.dumps(trials[0])) / 1024:.0f} KiB, "
+    size = len(pickle.dumps(trials[0])) / 1024
+    print(f"writing its files: {1000 * write:.1f} ms; task pickled {size:.0f} KiB, "
           f"result pickled {len(pickle.dumps(result)) / 1024:.0f} KiB "
           f"(log.csv {len(result.log_csv) / 1024:.0f} KiB compressed)")
     print(f"simulation wall time of that trial: {result.meta['wall_time']:.2f} s ({result.system})")
