@@ -79,7 +79,8 @@ def engines() -> list[tuple[str, int, object]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=8, help="levine-corner trials per system")
     parser.add_argument("--short", type=int, default=40, help="0.2 s lab-tee trials for the overhead")
     args = parser.parse_args()
