@@ -8,21 +8,27 @@
    local Dask cluster (its start-up timed apart). Simulations per minute and the ratio to
    the baseline are printed side by side.
 2. Overhead per task: ``--short`` lab-tee trials of 0.2 simulated seconds (so the work is
-   almost nothing), in this process and on each engine; (engine wall x workers - baseline
-   wall) / tasks is what a task costs beyond its work.
+   almost nothing), in this process and on each engine; (engine CPU - baseline CPU) / tasks
+   is what a task costs beyond its work, the engine's start-up included.
 3. The client's cost per result: writing one levine-corner trial's files (decompress, three
    atomic writes), and the pickled size of a task and a result.
 
-Run it on a quiet machine; on a shared one, read the ratios (measured minutes apart, they
-still move with the load).
+CPU seconds (this process, and its reaped children: the worker processes, the Dask nanny,
+scheduler-side work in this process) are printed beside wall seconds: on a shared machine the
+wall time of N workers depends on how many cores the others leave, the CPU per simulation
+much less. The 1-minute load average at the end of each run is printed too.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import pickle
+import resource
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -54,25 +60,60 @@ def tasks_of(path: Path) -> tuple[PlanTask, list[TrialTask]]:
     return plan, trials
 
 
-def in_process(path: Path) -> float:
-    """Wall seconds to run every task of the sweep here, one after the other (plan included)."""
-    t0 = time.perf_counter()
-    _, trials = tasks_of(path)
-    for task in trials:
-        run_task(task)
-    return time.perf_counter() - t0
+@dataclass
+class Measure:
+    """Wall seconds, CPU seconds of this process (the client) and of its children (the workers)."""
+
+    wall: float
+    client_cpu: float
+    worker_cpu: float
+    load: float  # 1-minute load average at the end
+
+    @property
+    def cpu(self) -> float:
+        return self.client_cpu + self.worker_cpu
 
 
-def on_engine(path: Path, engine: Engine) -> float:
+class Clock:
+    def __enter__(self) -> Clock:
+        self.t0, self.c0, self.w0 = time.perf_counter(), time.process_time(), _children()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.measure = Measure(time.perf_counter() - self.t0, time.process_time() - self.c0,
+                               _children() - self.w0, os.getloadavg()[0])
+
+
+def _children() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # reaped children: the pool's, the cluster's
+    return usage.ru_utime + usage.ru_stime
+
+
+def in_process(path: Path) -> Measure:
+    """Every task of the sweep run here, one after the other (plan included): no engine."""
+    with Clock() as clock:
+        _, trials = tasks_of(path)
+        for task in trials:
+            run_task(task)
+    return clock.measure
+
+
+def on_engine(path: Path, make: Callable[[], Engine]) -> tuple[Measure, float]:
+    """The sweep through run_sweep on a fresh engine (closed, so its workers are reaped); its start-up."""
     sweep = load_sweep(path)
     points = load_points(sweep)
-    with tempfile.TemporaryDirectory() as out:
+    with Clock() as clock, tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        run_sweep(sweep, points, Path(out) / "sweep", engine)
-        return time.perf_counter() - t0
+        engine = make()
+        start = time.perf_counter() - t0
+        try:
+            run_sweep(sweep, points, Path(out) / "sweep", engine)
+        finally:
+            engine.close(cancel=False)
+    return clock.measure, start
 
 
-def engines() -> list[tuple[str, int, object]]:
+def engines() -> list[tuple[str, int, Callable[[], Engine]]]:
     return [("1 local process", 1, lambda: LocalEngine(1)),
             ("2 local processes", 2, lambda: LocalEngine(2)),
             ("Dask local:2", 2, lambda: DaskEngine(cluster="local:2"))]
@@ -90,29 +131,33 @@ def main() -> None:
     sims = 2 * args.trials
 
     print(f"## throughput: levine-corner, {sims} simulations (hybrid and centralized) + 1 plan")
-    base = in_process(corner)
-    print(f"{'engine':<20} {'start s':>8} {'wall s':>8} {'sims/min':>9} {'x baseline':>11}")
-    print(f"{'this process':<20} {0.0:>8.1f} {base:>8.1f} {60 * sims / base:>9.1f} {1.0:>11.2f}")
-    short_base = in_process(short)
-    overheads = []
-    for name, workers, make in engines():
-        t0 = time.perf_counter()
-        engine = make()  # type: ignore[operator]
-        start = time.perf_counter() - t0
-        try:
-            wall = on_engine(corner, engine)
-            short_wall = on_engine(short, engine)
-        finally:
-            engine.close(cancel=False)
-        print(f"{name:<20} {start:>8.1f} {wall:>8.1f} {60 * sims / wall:>9.1f} {base / wall:>11.2f}")
-        overheads.append((name, workers, short_wall))
+    print("each engine right after a baseline run of the same tasks in this process; CPU = client + workers")
+    print(f"{'engine':<18} {'start s':>7} {'wall s':>7} {'sims/min':>8} {'CPU s':>7} {'CPU s/sim':>9} "
+          f"{'wall vs base':>12} {'CPU vs base':>11} {'load':>5}")
+    rows = []
+    for name, _workers, make in engines():
+        base = in_process(corner)
+        print(f"{'  baseline':<18} {0.0:>7.1f} {base.wall:>7.1f} {60 * sims / base.wall:>8.1f} "
+              f"{base.cpu:>7.1f} {base.cpu / sims:>9.2f} {1.0:>12.2f} {1.0:>11.2f} {base.load:>5.1f}")
+        run, start = on_engine(corner, make)
+        print(f"{name:<18} {start:>7.1f} {run.wall:>7.1f} {60 * sims / run.wall:>8.1f} {run.cpu:>7.1f} "
+              f"{run.cpu / sims:>9.2f} {base.wall / run.wall:>12.2f} {run.cpu / base.cpu:>11.2f} "
+              f"{run.load:>5.1f}")
+        short_base = in_process(short)
+        short_run, _ = on_engine(short, make)
+        with Clock() as idle:  # start and stop an engine with no task: its fixed cost
+            make().close(cancel=False)
+        rows.append((name, short_base, short_run, idle.measure))
 
+    tasks = args.short + 1
     print(f"\n## overhead per task: lab-tee, {args.short} trials of 0.2 simulated s + 1 plan")
-    per = short_base / (args.short + 1)
-    print(f"this process: {short_base:.2f} s, {1000 * per:.1f} ms per task (the work itself)")
-    for name, workers, wall in overheads:
-        extra = (wall * workers - short_base) / (args.short + 1)
-        print(f"{name:<20} wall {wall:6.2f} s, overhead {1000 * extra:7.1f} ms per task per worker")
+    print("(CPU of the engine run, client + workers, minus an idle engine's start and stop, minus the "
+          "baseline's) / tasks")
+    for name, base, run, idle in rows:
+        extra = run.cpu - idle.cpu - base.cpu
+        print(f"{name:<18} start+stop {idle.cpu:5.2f} s CPU ({idle.wall:4.1f} s wall); baseline "
+              f"{1000 * base.cpu / tasks:5.1f} ms CPU per task; engine {1000 * run.cpu / tasks:5.1f} ms "
+              f"(client {1000 * run.client_cpu / tasks:4.1f}); overhead {1000 * extra / tasks:5.1f} ms per task")
 
     print("\n## the client's work per result (levine-corner trial)")
     _, trials = tasks_of(corner)

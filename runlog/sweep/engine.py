@@ -28,7 +28,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 IN_FLIGHT_PER_SLOT = 2  # tasks submitted per worker slot, so a worker never waits for the client
-CONNECT_TIMEOUT = 20.0  # s to reach a Dask scheduler
+CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler
 WORKER_WAIT = 60.0  # s to wait for the first Dask worker
 SLOTS_REFRESH = 5.0  # s between asking the scheduler how many worker threads there are
 

@@ -52,8 +52,17 @@ def table_without_wall_time(root):
 
 
 def test_a_local_dask_cluster_gives_the_same_results(local_run, run_cli, tmp_path):
+    import logging
+
+    from distributed import LocalCluster
+
     path, local = local_run
-    result = run_cli("sweep", path, "-o", tmp_path / "dask", "--cluster", "local:2", "--json")
+    # a cluster of our own, on loopback only, reached with --scheduler like any other
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        result = run_cli("sweep", path, "-o", tmp_path / "dask", "--scheduler", cluster.scheduler_address,
+                         "--json")
     assert result.code == 0, result.err
     info = json.loads(result.out)
     assert info["points"] == {"planned": 2, "infeasible": 1}
@@ -63,7 +72,8 @@ def test_a_local_dask_cluster_gives_the_same_results(local_run, run_cli, tmp_pat
         mine, theirs = files(local, pattern), files(dask, pattern)
         assert len(mine) == 8 and mine == theirs
     assert table_without_wall_time(local) == table_without_wall_time(dask)
-    assert json.loads((dask / "sweep.json").read_text())["runs"][0]["engine"] == "dask"
+    run = json.loads((dask / "sweep.json").read_text())["runs"][0]
+    assert run["engine"] == "dask" and run["scheduler"].startswith("tcp://127.0.0.1:") and run["workers"] == 2
 
 
 def test_a_point_is_what_simulate_gives_with_the_same_seed(local_run, run_cli, tmp_path):
