@@ -157,7 +157,8 @@ def main() -> None:
         extra = run.cpu - idle.cpu - base.cpu
         print(f"{name:<18} start+stop {idle.cpu:5.2f} s CPU ({idle.wall:4.1f} s wall); baseline "
               f"{1000 * base.cpu / tasks:5.1f} ms CPU per task; engine {1000 * run.cpu / tasks:5.1f} ms "
-              f"(client {1000 * run.client_cpu / tasks:4.1f}); overhead {1000 * extra / tasks:5.1f} ms per task")
+              f"(client {1000 * run.client_cpu / tasks:4.1f}); "
+              f"overhead {1000 * extra / tasks:5.1f} ms per task")
 
     print("\n## the client's work per result (levine-corner trial)")
     _, trials = tasks_of(corner)
