@@ -39,6 +39,8 @@ from commsnav.runlog.sweep.run import load_points, run_sweep
 from commsnav.runlog.sweep.store import SweepStore
 from commsnav.runlog.sweep.tasks import PlanTask, TrialTask, plan_point, run_task, run_trial_task
 
+IDLE = 10.0  # s an idle engine is kept alive to measure what it burns
+
 
 def sweep_file(folder: Path, mission: str, trials: int, systems: list[str], duration: float | None) -> Path:
     data = {"name": f"bench-{mission}", "mission": mission, "parameters": {"flows.0.a_min": [0.5]},
@@ -132,28 +134,36 @@ def main() -> None:
 
     print(f"## throughput: levine-corner, {sims} simulations (hybrid and centralized) + 1 plan")
     print("each engine right after a baseline run of the same tasks in this process; CPU = client + workers")
-    print(f"{'engine':<18} {'start s':>7} {'wall s':>7} {'sims/min':>8} {'CPU s':>7} {'CPU s/sim':>9} "
-          f"{'wall vs base':>12} {'CPU vs base':>11} {'load':>5}")
+    print(f"{'engine':<18} {'start s':>7} {'wall s':>7} {'sims/min':>8} {'CPU s':>7} {'client s':>8} "
+          f"{'CPU s/sim':>9} {'wall vs base':>12} {'CPU vs base':>11} {'load':>5}")
     rows = []
     for name, _workers, make in engines():
         base = in_process(corner)
         print(f"{'  baseline':<18} {0.0:>7.1f} {base.wall:>7.1f} {60 * sims / base.wall:>8.1f} "
-              f"{base.cpu:>7.1f} {base.cpu / sims:>9.2f} {1.0:>12.2f} {1.0:>11.2f} {base.load:>5.1f}")
+              f"{base.cpu:>7.1f} {base.client_cpu:>8.1f} {base.cpu / sims:>9.2f} {1.0:>12.2f} {1.0:>11.2f} "
+              f"{base.load:>5.1f}")
         run, start = on_engine(corner, make)
         print(f"{name:<18} {start:>7.1f} {run.wall:>7.1f} {60 * sims / run.wall:>8.1f} {run.cpu:>7.1f} "
-              f"{run.cpu / sims:>9.2f} {base.wall / run.wall:>12.2f} {run.cpu / base.cpu:>11.2f} "
-              f"{run.load:>5.1f}")
+              f"{run.client_cpu:>8.1f} {run.cpu / sims:>9.2f} {base.wall / run.wall:>12.2f} "
+              f"{run.cpu / base.cpu:>11.2f} {run.load:>5.1f}")
         short_base = in_process(short)
         short_run, _ = on_engine(short, make)
         with Clock() as idle:  # start and stop an engine with no task: its fixed cost
             make().close(cancel=False)
-        rows.append((name, short_base, short_run, idle.measure))
+        with Clock() as alive:  # the same, kept alive IDLE seconds: what it burns while it waits
+            engine = make()
+            time.sleep(IDLE)
+            engine.close(cancel=False)
+        rows.append((name, short_base, short_run, idle.measure, alive.measure))
 
     tasks = args.short + 1
     print(f"\n## overhead per task: lab-tee, {args.short} trials of 0.2 simulated s + 1 plan")
     print("(CPU of the engine run, client + workers, minus an idle engine's start and stop, minus the "
           "baseline's) / tasks")
-    for name, base, run, idle in rows:
+    for name, base, run, idle, alive in rows:
+        burn = (alive.cpu - idle.cpu) / IDLE
+        client = (alive.client_cpu - idle.client_cpu) / IDLE
+        print(f"{name:<18} idle: {burn * 100:4.1f}% of a core while it waits (client {100 * client:3.1f}%)")
         extra = run.cpu - idle.cpu - base.cpu
         print(f"{name:<18} start+stop {idle.cpu:5.2f} s CPU ({idle.wall:4.1f} s wall); baseline "
               f"{1000 * base.cpu / tasks:5.1f} ms CPU per task; engine {1000 * run.cpu / tasks:5.1f} ms "
