@@ -1,9 +1,9 @@
-"""``commsnav deploy``: run one robot's onboard agent on its XBee radio and RoboClaw base.
+"""``commsnav deploy``: the base station, one robot's onboard agent, or a rehearsal of the team.
 
-A parser and a presenter around :mod:`commsnav.deploy.agent` (the loop) and
-:mod:`commsnav.deploy.hardware` (opening hardware, the emulated team of ``--dry-run``).
-Exit codes: 0 finished, 2 bad input or a hardware problem (missing port, silent device, a
-device that stopped answering), 130 interrupted (Ctrl-C: the motors are stopped, the log
+A parser and a presenter around :mod:`commsnav.deploy` (the loop, the base station, the
+hardware, the rehearsal). Exit codes: 0 finished or stopped by the base, 2 bad input or a
+hardware problem (missing port, silent device, a device that stopped answering, a robot that
+never got its plan), 130 interrupted (Ctrl-C on a robot: the motors are stopped, the log
 kept). See docs/deploy.md.
 """
 
@@ -20,18 +20,22 @@ import typer
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.core.errors import CommsnavError
+from commsnav.cli.deploy_live import LiveView
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner.plan import Plan
-from commsnav.deploy.agent import Agent
-from commsnav.deploy.hardware import EmulatedTeam, HardwareOptions, TeamRun, open_hardware, parse_pose
+from commsnav.deploy.agent import Agent, TrafficOptions, plan_of
+from commsnav.deploy.hardware import HardwareOptions, open_hardware, parse_pose
+from commsnav.deploy.rehearsal import Rehearsal, RehearsalOptions, base_robot
+from commsnav.deploy.runs import RunResult, run_base, run_robot
 from commsnav.drivers.base import Geometry, Wiring
-from commsnav.drivers.clock import MonotonicClock, ScaledClock
+from commsnav.drivers.clock import Clock, MonotonicClock, ScaledClock
+from commsnav.drivers.keyfile import new_key, read_key
 from commsnav.runlog.plans import read_plan
 
 MissionArg = Annotated[
-    str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
+    str | None, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
 ]
 
 
@@ -41,26 +45,38 @@ def register(app: typer.Typer) -> None:
 
 
 def deploy(
-    mission: MissionArg,
-    robot: Annotated[str, typer.Option("--robot", help="Id of the robot this agent drives.")],
-    plan_file: Annotated[
-        Path | None, typer.Option("--plan", help="The plan.json every robot of the team runs.")
+    mission: MissionArg = None,
+    robot: Annotated[
+        str | None, typer.Option("--robot", help="Id of the robot this agent drives (with --base: the access point).")
     ] = None,
+    plan_file: Annotated[
+        Path | None, typer.Option("--plan", help="plan.json: the base dispatches it; a robot given it runs it at once.")
+    ] = None,
+    base: Annotated[
+        bool, typer.Option("--base", help="Run the base station at the access point: dispatch, start, watch, stop.")
+    ] = False,
     radio: Annotated[str | None, typer.Option("--radio", help="XBee serial port, e.g. /dev/xbee0.")] = None,
     motors: Annotated[
         str | None, typer.Option("--motors", help="RoboClaw serial port (optional for a static robot).")
+    ] = None,
+    key: Annotated[
+        Path | None, typer.Option("--key", help="The mission's radio key file (every payload is authenticated).")
+    ] = None,
+    new_key_file: Annotated[
+        Path | None, typer.Option("--new-key", help="Write a new random mission key to FILE (mode 0600) and exit.")
     ] = None,
     pose: Annotated[
         str, typer.Option("--pose", help="odometry, or udp:PORT for 't x y theta' lines.")
     ] = "odometry",
     duration: Annotated[
-        float | None, typer.Option("--duration", min=0.1, help="Seconds to run (default: the mission's).")
+        float | None, typer.Option("--duration", min=0.1, help="Mission seconds to run (default: the mission's).")
     ] = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Log directory (default runs/deploy-...).")
     ] = None,
     dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Emulated radios, motor controllers and teammates, in-process.")
+        bool, typer.Option("--dry-run", help="Rehearse the whole team: the base here, one agent process per "
+                           "robot, emulated radios, motor controllers and channel.")
     ] = False,
     heading: Annotated[float, typer.Option("--heading", help="Initial heading for odometry, rad.")] = 0.0,
     radio_baud: Annotated[int, typer.Option("--radio-baud", help="XBee baud rate (its BD).")] = 115200,
@@ -68,124 +84,206 @@ def deploy(
     wiring: Annotated[
         str, typer.Option("--wiring", help="Channels of the LEFT,RIGHT wheels, '-' reverses: m1,m2, -m2,m1.")
     ] = "m1,m2",
+    dispatch_timeout: Annotated[
+        float, typer.Option("--dispatch-timeout", min=1.0, help="Base: seconds to get every robot its plan.")
+    ] = 60.0,
+    lead: Annotated[
+        float, typer.Option("--lead", min=0.5, help="Base: seconds between the START broadcast and mission time 0.")
+    ] = 2.0,
+    packet_size: Annotated[
+        int | None, typer.Option("--packet-size", min=1, help="Data bytes per flow test packet (default: a full frame).")
+    ] = None,
+    flow_in: Annotated[
+        list[str] | None, typer.Option("--flow-in", help="FLOW=PORT: at the source, send the datagrams of local "
+                                       "UDP port PORT instead of the test pattern (FLOW as SRC_DST).")
+    ] = None,
+    flow_out: Annotated[
+        list[str] | None, typer.Option("--flow-out", help="FLOW=PORT: at the destination, write the flow's "
+                                       "data to local UDP port PORT.")
+    ] = None,
     loss: Annotated[
-        float, typer.Option("--loss", min=0.0, max=1.0, help="Dry run: chance an emulated delivery fails.")
+        float, typer.Option("--loss", min=0.0, max=1.0, help="Dry run: extra chance an emulated frame is lost.")
     ] = 0.0,
+    seed: Annotated[int, typer.Option("--seed", help="Dry run: seed of the emulated channel.")] = 0,
     time_scale: Annotated[
         float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, help="Dry run: clock speed-up.")
     ] = 1.0,
+    clock_scale: Annotated[
+        float | None, typer.Option("--clock-scale", hidden=True, help="Rehearsal robots: the shared clock's speed.")
+    ] = None,
+    clock_origin: Annotated[
+        float | None, typer.Option("--clock-origin", hidden=True, help="Rehearsal robots: the shared clock's origin.")
+    ] = None,
 ) -> None:
-    """Run one robot's agent: pose -> radio inbox -> controller step -> broadcast -> motors.
+    """Deploy a team: the base station (--base), one robot (--robot), or a rehearsal (--dry-run).
 
-    The controller is the one the simulator runs; the log (DIR/log.csv, routes.csv, run.json,
-    radio.csv) has the simulator's format with this robot's rows. Ctrl-C stops the motors and
-    keeps the log. --dry-run emulates the radios, the motor controllers and the teammates, so
-    deploy can be tried with no hardware.
+    The base station at the access point sends every robot its own waypoints over the radio,
+    starts the team together, shows a live table and stops every robot on q or Ctrl-C. A robot
+    without --plan waits for the base. Every robot runs the controller the simulator runs and
+    forwards the flows' packets as its routing decides; logs (log.csv, routes.csv, run.json,
+    radio.csv, flows.csv) have the simulator's format. Every radio payload is authenticated
+    with the key of --key (write one with --new-key FILE). --dry-run rehearses the whole team
+    on emulated hardware.
     """
+    if new_key_file is not None:
+        new_key(new_key_file)
+        console.print(f"wrote a new mission key to {new_key_file} (mode 0600): copy it to the base and every robot")
+        return
+    if mission is None:
+        _bad("give a MISSION (a file or a bundled name)")
     loaded = load_mission(mission)
-    if robot not in loaded.ids:
-        _bad(f"--robot {robot!r} is not in the mission; its robots are {', '.join(loaded.ids)}")
     try:
         wires = Wiring.parse(wiring)
         parse_pose(pose)
+        traffic = _traffic(loaded, flow_in or [], flow_out or [], packet_size)
     except ValueError as exc:
         _bad(str(exc))
-    if not dry_run and radio is None:
-        _bad("give --radio PORT (the XBee), or --dry-run to try with emulated hardware")
-    if not dry_run and (loss != 0.0 or time_scale != 1.0):
-        _bad("--loss and --time-scale apply to --dry-run only")
-    if not dry_run and plan_file is None:
-        _bad("a deploy needs --plan plan.json: every robot of the team must run the same plan")
-    plan = read_plan(plan_file, loaded) if plan_file is not None else _plan(loaded)
+    if robot is not None and robot not in loaded.ids:
+        _bad(f"--robot {robot!r} is not in the mission; its robots are {', '.join(loaded.ids)}")
     seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = output or Path("runs") / f"deploy-{loaded.name}-{robot}-{stamp}"
     if dry_run:
-        status, agent = _dry_run(loaded, plan, robot, out, seconds, pose, heading, wires, loss, time_scale)
-    else:
-        assert radio is not None
-        opts = HardwareOptions(radio, motors, pose, heading, radio_baud, motors_baud, wires)
-        status, agent = _real(loaded, plan, robot, out, seconds, opts)
-    _summary(agent, status, out)
-    if status == "interrupted":
-        err_console.print(f"interrupted: motors stopped, log kept in {out}")
-        raise typer.Exit(common.EXIT_INTERRUPTED)
-
-
-def _real(
-    mission: Mission, plan: Plan, robot: str, out: Path, seconds: float, opts: HardwareOptions
-) -> tuple[str, Agent]:
-    clock = MonotonicClock()
-    hw = open_hardware(mission, robot, opts, clock)
+        out = output or Path("runs") / f"rehearsal-{loaded.name}-{stamp}"
+        plan = read_plan(plan_file, loaded) if plan_file is not None else _plan(loaded)
+        opts = RehearsalOptions(seconds, loss, seed, time_scale, lead, dispatch_timeout, packet_size)
+        _finish(_rehearse(loaded, mission, plan, out, opts), out)
+        return
+    if loss != 0.0 or time_scale != 1.0:
+        _bad("--loss and --time-scale apply to --dry-run only")
+    if radio is None:
+        _bad("give --radio PORT (the XBee), or --dry-run to rehearse with emulated hardware")
+    if key is None:
+        _bad("give --key FILE: every radio payload is authenticated (commsnav deploy --new-key FILE writes one)")
+    secret, warning = read_key(key)
+    if warning:
+        err_console.print(f"warning: {warning}")
+    clock: Clock = MonotonicClock() if clock_scale is None else ScaledClock(clock_scale, clock_origin)
+    if base:
+        robot = robot or base_robot(loaded)
+        if plan_file is None:
+            _bad("the base station needs --plan plan.json (commsnav plan MISSION -o plan.json)")
+        plan = read_plan(plan_file, loaded)
+    elif robot is None:
+        _bad("give --robot ID (the robot this agent drives), or --base at the access point")
+    out = output or Path("runs") / f"deploy-{loaded.name}-{robot}-{stamp}"
+    opts_hw = HardwareOptions(radio, motors, pose, heading, radio_baud, motors_baud, wires)
+    hw = open_hardware(loaded, robot, opts_hw, clock, secret)
+    meta = {"dry_run": clock_scale is not None, "hardware": hw.info}
     try:
-        agent = Agent(
-            mission, plan, robot, hw.radio, hw.base, hw.pose, clock, Geometry().offset, out,
-            {"dry_run": False, "hardware": hw.info},
-        )
-        console.print(f"{robot}: radio {opts.radio_port} ({hw.radio.protocol_name}), "
-                      f"motors {opts.motors_port}, pose {hw.pose.name}; logging to {out}. Ctrl-C stops.")
-        return _loop(agent, seconds), agent
+        if base:
+            console.print(f"base station {robot}: radio {radio} ({hw.radio.protocol_name}); logging to {out}.")
+            result = _with_live(loaded, lambda stop, view: run_base(
+                loaded, robot, hw, clock, Geometry().offset, out, seconds, stop, plan.times_array(),
+                plan.formations_array(), meta, traffic, dispatch_timeout, lead,
+                lambda b: setattr(view, "base", b), lambda a: setattr(view, "agent", a),
+            ))
+        else:
+            robot_plan = None if plan_file is None else plan_of(read_plan(plan_file, loaded), loaded.index(robot))
+            console.print(f"{robot}: radio {radio} ({hw.radio.protocol_name}), motors {motors}, pose "
+                          f"{hw.pose.name}; {'running its plan' if robot_plan else 'waiting for the base'}; "
+                          f"logging to {out}. Ctrl-C stops.")
+            result = _as_robot(lambda stop: run_robot(
+                loaded, robot, hw, clock, Geometry().offset, out, seconds, stop, robot_plan, meta, traffic,
+            ))
     finally:
         hw.close()
+    _finish(result, out)
 
 
-def _dry_run(
-    mission: Mission, plan: Plan, robot: str, out: Path, seconds: float, pose: str, heading: float,
-    wiring: Wiring, loss: float, scale: float,
-) -> tuple[str, Agent]:
-    clock = ScaledClock(scale)
-    kind, port = parse_pose(pose)
-    udp = {robot: port} if kind == "udp" and port else None
-    team = EmulatedTeam(mission, clock, loss, 0, heading, udp, wiring).start()
-    run = TeamRun(mission, plan, team, clock, Geometry().offset)
-    try:
-        mates = [r for r in mission.ids if r != robot]
-        for mate in mates:
-            run.open(mate, out / "teammates" / mate)
-        agent = run.open(robot, out)
-        console.print(f"dry run: {robot} with emulated {', '.join(mates)} (loss {loss:g}); logging to {out}. "
-                      "Ctrl-C stops.")
-        run.start(mates, seconds)
-        status = _loop(agent, seconds, run.stop_event)
-        return status, agent
-    finally:
-        run.close()
-        team.stop()
+def _traffic(mission: Mission, flow_in: list[str], flow_out: list[str], size: int | None) -> TrafficOptions:
+    labels = flow_labels(mission)
+
+    def parse(items: list[str], option: str) -> dict[int, int]:
+        out: dict[int, int] = {}
+        for item in items:
+            label, _, port = item.partition("=")
+            if label not in labels or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"{option} expects FLOW=PORT with FLOW one of {', '.join(labels)}, got {item!r}")
+            out[labels.index(label)] = int(port)
+        return out
+
+    return TrafficOptions(size, parse(flow_in, "--flow-in"), parse(flow_out, "--flow-out"))
 
 
-def _loop(agent: Agent, seconds: float, stop: threading.Event | None = None) -> str:
-    """Run the agent with Ctrl-C ending the loop after the round in progress."""
-    stop = stop or threading.Event()
-    interrupts = 0
+def _with_live(mission: Mission, body: Any) -> RunResult:
+    """Run the base with the live table; the first Ctrl-C stops the team, the second interrupts."""
+    view = LiveView(flow_labels(mission)).start()
+    interrupt = threading.Event()
+    presses = 0
 
     def on_sigint(signum: int, frame: FrameType | None) -> None:
-        nonlocal interrupts
-        interrupts += 1
-        stop.set()
-        if interrupts > 1:
+        nonlocal presses
+        presses += 1
+        if view.base is not None:
+            view.base.request_stop()
+        if presses > 1 or view.base is None:
+            interrupt.set()
             raise KeyboardInterrupt
 
-    previous: Any = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGINT, on_sigint)
-    status, error = "failed", None
+    previous = _handle_sigint(on_sigint)
     try:
-        status = agent.run(seconds, stop)
-        if interrupts:
-            status = "interrupted"
-        return status
-    except KeyboardInterrupt:
-        status = "interrupted"
-        return status
-    except CommsnavError as exc:
-        error = str(exc)
-        agent.notice(agent.last_t, f"stopped: {exc}")
-        raise
+        result: RunResult = body(interrupt, view)
+        return result
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        view.close()
+        _restore_sigint(previous)
+
+
+def _as_robot(body: Any) -> RunResult:
+    """Run a robot; the first Ctrl-C ends the loop after the round in progress, the second at once."""
+    stop = threading.Event()
+    presses = 0
+
+    def on_sigint(signum: int, frame: FrameType | None) -> None:
+        nonlocal presses
+        presses += 1
         stop.set()
-        agent.finish(status, **({"error": error} if error else {}))
+        if presses > 1:
+            raise KeyboardInterrupt
+
+    previous = _handle_sigint(on_sigint)
+    try:
+        result: RunResult = body(stop)
+        return result
+    finally:
+        _restore_sigint(previous)
+
+
+def _rehearse(mission: Mission, mission_arg: str, plan: Plan, out: Path, opts: RehearsalOptions) -> RunResult:
+    rehearsal = Rehearsal(mission, mission_arg, out, opts).set_plan(plan.times_array(), plan.formations_array())
+    rehearsal.start_hardware()
+    try:
+        rehearsal.spawn_all()
+        console.print(f"rehearsal: base station {rehearsal.base_id} here, {', '.join(rehearsal.robots)} in their "
+                      f"own processes on emulated hardware (extra loss {opts.loss:g}); logging to {out}.")
+        result = _with_live(mission, lambda stop, view: _rehearsal_base(rehearsal, stop, view))
+        codes = rehearsal.wait(timeout=30.0)
+        failed = {r: c for r, c in codes.items() if c not in (0,)}
+        if failed:
+            err_console.print(f"warning: robot processes ended with {failed}; see {out}/ROBOT.out")
+        return result
+    finally:
+        rehearsal.close()
+
+
+def _rehearsal_base(rehearsal: Rehearsal, stop: threading.Event, view: LiveView) -> RunResult:
+    rehearsal.stop = stop
+    return rehearsal.run_base(lambda b: setattr(view, "base", b), lambda a: setattr(view, "agent", a))
+
+
+def _finish(result: RunResult, out: Path) -> None:
+    agent = result.agent
+    if agent is not None:
+        _summary(agent, result.status, out)
+    if result.base is not None:
+        times = result.base.summary()["dispatch_s"]
+        console.print("plan dispatch: " + ", ".join(f"{r} {v:.2f} s" if v is not None else f"{r} -"
+                                                      for r, v in times.items()), highlight=False)
+    if result.status == "interrupted":
+        err_console.print(f"interrupted: motors stopped, log kept in {out}")
+        raise typer.Exit(common.EXIT_INTERRUPTED)
+    if result.status == "failed":
+        raise typer.Exit(common.EXIT_BAD_INPUT)
 
 
 def _summary(agent: Agent, status: str, out: Path) -> None:
@@ -193,14 +291,28 @@ def _summary(agent: Agent, status: str, out: Path) -> None:
     heard = ", ".join(f"{agent.ids[j]} {agent.radio.heard_ratio(j):.0%}" for j in range(len(agent.ids))
                       if j != agent.index)
     console.print(
-        f"{agent.robot}: {status} after {agent.last_t:.1f} s, {s.rounds} rounds "
-        f"({s.late} late, {s.held} held), waypoint {agent.state.curator.index}, {s.distance:.2f} m driven; "
+        f"{agent.robot}: {status} at t = {agent.last_t:.1f} s, {s.rounds} rounds "
+        f"({s.late} late, {s.held} held), waypoint {agent.waypoint}, {s.distance:.2f} m driven; "
         f"heard {heard or 'nobody'}; log in {out}",
         highlight=False,
     )
-    impostors = agent.radio.counters().get("impostors", 0)
-    if impostors:
-        err_console.print(f"warning: {impostors} messages from another radio using the id {agent.robot}")
+    counters = agent.radio.counters()
+    if counters.get("impostors", 0):
+        err_console.print(f"warning: {counters['impostors']} frames from another radio using the id {agent.robot}")
+    if counters.get("bad_tag", 0) or counters.get("replayed", 0):
+        err_console.print(f"warning: dropped {counters['bad_tag']} payloads with a wrong tag (forged, corrupted "
+                          f"or another mission's) and {counters['replayed']} replayed ones")
+
+
+def _handle_sigint(handler: Any) -> Any:
+    if threading.current_thread() is threading.main_thread():
+        return signal.signal(signal.SIGINT, handler)
+    return None
+
+
+def _restore_sigint(previous: Any) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _plan(loaded: Mission) -> Plan:

@@ -4,8 +4,9 @@
 command line, through the real drivers, and closes whatever it opened if a later step fails.
 :class:`EmulatedTeam` provides the same ports on emulated hardware (one XBee and, for mobile
 robots, one RoboClaw per robot, an air and a kinematic world) and :class:`TeamRun` runs the
-teammates' agents on it in background threads, so ``commsnav deploy --dry-run`` and the
-tests exercise the very code path of a real robot.
+teammates' agents on it in background threads (tests); the rehearsal (:mod:`.rehearsal`) runs
+each robot's agent in its own process on the same emulated hardware, so ``commsnav deploy
+--dry-run`` and the tests exercise the very code path of a real robot.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from commsnav.core.control.codec import team_tag
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
-from commsnav.deploy.agent import Agent, StaticBase
+from commsnav.deploy.agent import Agent, StaticBase, plan_of
 from commsnav.drivers.base import Geometry, RoboClawBase, Wiring, centre_pose
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError
@@ -84,8 +85,8 @@ def start_pose(mission: Mission, index: int, heading: float) -> FloatArray:
     return centre_pose(mission.starts[index], heading, Geometry().offset)
 
 
-def open_hardware(mission: Mission, robot: str, opts: HardwareOptions, clock: Clock) -> Hardware:
-    """Open a robot's radio, base and pose source.
+def open_hardware(mission: Mission, robot: str, opts: HardwareOptions, clock: Clock, key: bytes) -> Hardware:
+    """Open a robot's radio (authenticating with the mission ``key``), base and pose source.
 
     Raises:
         HardwareError: a device is missing or silent, or a mobile robot has no motors.
@@ -98,7 +99,7 @@ def open_hardware(mission: Mission, robot: str, opts: HardwareOptions, clock: Cl
         raise HardwareError("motor controller", "(none)", f"{robot} is mobile: give --motors PORT")
     k = len(mission.spec.flows)
     radio = XBeeRadio(
-        opts.radio_port, index, len(mission.ids), k, team_tag(mission.digest), opts.radio_baud,
+        opts.radio_port, index, len(mission.ids), k, team_tag(mission.digest), key, opts.radio_baud,
         opts.timeout, clock=clock.now,
     ).open()
     base: RoboClawBase | StaticBase = StaticBase()
@@ -139,23 +140,31 @@ class EmulatedTeam:
     Args:
         mission: the mission (robots, starts).
         clock: the clock shared with the agents.
-        loss: probability that a radio delivery fails.
-        seed: seed of the losses.
+        loss: probability that a radio delivery fails (on top of the world's channel, if any).
+        seed: seed of the losses (and of the world's shadowing and fading).
         heading: every robot's initial heading.
         udp_ports: robots whose true pose the world publishes over UDP, and on which port.
         wiring: how every emulated robot's wheels are wired to its RoboClaw.
+        world_channel: frames arrive with the simulated world's probability for the robots'
+            true positions (:class:`~.rehearsal_air.WorldLinks`) instead of a constant loss.
     """
 
     def __init__(
         self, mission: Mission, clock: Clock, loss: float = 0.0, seed: int = 0, heading: float = 0.0,
-        udp_ports: dict[str, int] | None = None, wiring: Wiring | None = None,
+        udp_ports: dict[str, int] | None = None, wiring: Wiring | None = None, world_channel: bool = False,
     ) -> None:
+        from commsnav.deploy.rehearsal_air import WorldLinks
         from commsnav.drivers.testbed import Air, EmulatedRoboClaw, EmulatedXBee, KinematicWorld
 
         self.mission, self.clock, self.heading = mission, clock, heading
         self.wiring = wiring or Wiring()
-        self.air = Air(loss, seed)
         self.world = KinematicWorld(clock=clock)
+        self.links: WorldLinks | None = None
+        if world_channel:
+            self.links = WorldLinks(mission, self.world, clock, Geometry().offset, seed, loss)
+            self.air = Air(seed=seed, success=self.links.success)
+        else:
+            self.air = Air(loss, seed)
         self.radios: dict[str, EmulatedXBee] = {}
         self.motors: dict[str, EmulatedRoboClaw] = {}
         self.udp_ports = dict(udp_ports or {})
@@ -165,6 +174,8 @@ class EmulatedTeam:
                 motors = self.motors[spec.id] = EmulatedRoboClaw(clock=clock)
                 start = start_pose(mission, i, heading)
                 self.world.add(spec.id, motors, start, self.wiring, self.udp_ports.get(spec.id))
+                if self.links is not None:
+                    self.links.mobile.add(spec.id)
 
     def start(self) -> EmulatedTeam:
         """Start every emulated device and the world."""
@@ -210,16 +221,19 @@ class TeamRun:
         clock: the shared clock; offset: the controlled point's offset, m.
     """
 
-    def __init__(self, mission: Mission, plan: Plan, team: EmulatedTeam, clock: Clock, offset: float) -> None:
-        self.mission, self.plan, self.team, self.clock, self.offset = mission, plan, team, clock, offset
+    def __init__(
+        self, mission: Mission, plan: Plan, team: EmulatedTeam, clock: Clock, offset: float, key: bytes,
+    ) -> None:
+        self.mission, self.plan, self.team, self.clock, self.offset, self.key = mission, plan, team, clock, offset, key
         self.members: dict[str, _Member] = {}
         self.stop_event = threading.Event()
 
     def open(self, robot: str, log_dir: Path | None, meta: dict[str, Any] | None = None) -> Agent:
         """Open a robot's hardware through the real drivers and build its agent."""
-        hw = open_hardware(self.mission, robot, self.team.options(robot), self.clock)
+        hw = open_hardware(self.mission, robot, self.team.options(robot), self.clock, self.key)
         agent = Agent(
-            self.mission, self.plan, robot, hw.radio, hw.base, hw.pose, self.clock, self.offset, log_dir,
+            self.mission, plan_of(self.plan, self.mission.index(robot)), robot, hw.radio, hw.base, hw.pose,
+            self.clock, self.offset, log_dir,
             {**(meta or {}), "dry_run": True, "hardware": hw.info},
         )
         self.members[robot] = _Member(agent, hw)

@@ -42,17 +42,19 @@ class ScaledClock:
 
     Args:
         scale: clock seconds per wall-clock second (> 0).
+        origin: the :func:`time.monotonic` value at clock time 0 (default: now). Processes on
+            one machine given the same origin and scale share one clock (the rehearsal).
     """
 
-    def __init__(self, scale: float = 1.0) -> None:
+    def __init__(self, scale: float = 1.0, origin: float | None = None) -> None:
         if not scale > 0.0:
             raise ValueError(f"clock scale must be positive, got {scale}")
         self.scale = float(scale)
-        self._origin = time.monotonic()
+        self.origin = time.monotonic() if origin is None else float(origin)
 
     def now(self) -> float:
         """Clock seconds since the clock was made."""
-        return (time.monotonic() - self._origin) * self.scale
+        return (time.monotonic() - self.origin) * self.scale
 
     def sleep(self, seconds: float) -> None:
         """Sleep for ``seconds`` clock seconds."""

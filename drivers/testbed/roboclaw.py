@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import struct
 import threading
+from collections import deque
 
 from commsnav.drivers.clock import Clock, MonotonicClock
 from commsnav.drivers.testbed.pty_device import PtyDevice
@@ -79,6 +80,7 @@ class EmulatedRoboClaw(PtyDevice):
         self._last_update = self.clock.now()
         self._buf = bytearray()
         self._state_lock = threading.Lock()
+        self.history: deque[tuple[float, float, float]] = deque(maxlen=200_000)  # (clock, m1, m2) targets
 
     # the state the kinematic world and the tests read
     def encoders(self) -> tuple[float, float]:
@@ -92,6 +94,27 @@ class EmulatedRoboClaw(PtyDevice):
         with self._state_lock:
             self._advance()
             return self._speed[0], self._speed[1]
+
+    def stopped_since(self, after: float) -> float | None:
+        """Clock time from which both speed targets have been zero for good, looking after ``after``.
+
+        ``after`` itself when they were zero then and never moved again; None if they are not
+        zero now.
+        """
+        with self._state_lock:
+            history = list(self.history)
+            if self._target != [0.0, 0.0]:
+                return None
+        zero_from: float | None = after
+        for t, m1, m2 in history:
+            moving = m1 != 0.0 or m2 != 0.0
+            if t <= after:
+                zero_from = None if moving else after
+            elif moving:
+                zero_from = None
+            elif zero_from is None:
+                zero_from = t
+        return zero_from
 
     def on_tick(self) -> None:
         """Integrate the wheels and apply the serial timeout."""
@@ -137,6 +160,8 @@ class EmulatedRoboClaw(PtyDevice):
         dt = max(0.0, now - self._last_update)
         self._last_update = now
         if self.timeout > 0.0 and now - self._last_valid > self.timeout:
+            if self._target != [0.0, 0.0]:
+                self.history.append((now, 0.0, 0.0))
             self._target = [0.0, 0.0]
         for m in (0, 1):
             old, target = self._speed[m], self._target[m]
@@ -156,6 +181,7 @@ class EmulatedRoboClaw(PtyDevice):
                 self._target[0] = float(m1)
             if m2 is not None:
                 self._target[1] = float(m2)
+            self.history.append((self.clock.now(), self._target[0], self._target[1]))
 
     def _apply(self, command: int, data: bytes) -> None:
         if command == 14:

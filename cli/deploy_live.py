@@ -1,0 +1,119 @@
+"""The base station's live table and keyboard: what the base hears of each robot, and `q` to stop.
+
+:class:`LiveView` redraws a rich table twice a second from
+:meth:`commsnav.deploy.base_station.BaseStation.rows` and the base's own measured rates; with
+a terminal on stdin, a key thread reads single keys (``q`` or ``Q``: stop the team; the key
+press time is what the 0.5 s emergency-stop promise is measured from). Ctrl-C is handled by the
+command (it stops the team too).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import sys
+import threading
+from typing import Any
+
+from rich.console import Group
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+from commsnav.cli.common import console
+
+
+def _num(value: float | None, fmt: str = ".2f") -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, fmt)
+
+
+def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
+    """The table of robots (one row each)."""
+    table = Table(title="team (as heard at the base)", expand=False)
+    for col in ("robot", "state", "heard", "x", "y", "waypoint", *[f"margin {lab}" for lab in labels],
+                "links (share of broadcasts heard)", "rssi"):
+        table.add_column(col)
+    for r in rows:
+        age = r["age"]
+        stale = age is not None and age > 3.0
+        style = "yellow" if stale or age is None else ""
+        margins = list(r["margins"]) + [None] * (len(labels) - len(r["margins"]))
+        table.add_row(
+            r["robot"], r["state"], "-" if age is None else f"{age:.1f} s ago", _num(r["x"]), _num(r["y"]),
+            "-" if r["waypoint"] is None else f"{r['waypoint']}/{r['waypoints'] - 1}",
+            *[_num(m, "+.3f") for m in margins],
+            " ".join(f"{k} {v:.0%}" for k, v in r["heard"].items()) or "-", _num(r["rssi"], ".0f"),
+            style=style,
+        )
+    return table
+
+
+class LiveView:
+    """Redraws the base station's view while the team runs (see the module docstring)."""
+
+    def __init__(self, labels: list[str], keys: bool = True) -> None:
+        self.labels = labels
+        self.base: Any = None
+        self.agent: Any = None
+        self._stop = threading.Event()
+        self._keys = keys and sys.stdin.isatty()
+        self._threads: list[threading.Thread] = []
+
+    def start(self) -> LiveView:
+        """Start drawing (and reading keys, on a terminal)."""
+        self._threads.append(threading.Thread(target=self._draw, name="live-table", daemon=True))
+        if self._keys:
+            self._threads.append(threading.Thread(target=self._read_keys, name="keys", daemon=True))
+        for t in self._threads:
+            t.start()
+        return self
+
+    def close(self) -> None:
+        """Stop drawing and reading keys."""
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+
+    def _render(self) -> Group:
+        parts: list[Any] = []
+        if self.base is None:
+            parts.append(Text("starting the base station..."))
+            return Group(*parts)
+        if self.agent is None:
+            parts.append(Text("dispatching plans: " + (", ".join(self.base.waiting()) or "done, starting")))
+        parts.append(team_table(self.base.rows(), self.labels))
+        if self.agent is not None:
+            rates = self.agent.measured()
+            flows = [f"{lab} {rates[k]:.3f}" for k, lab in enumerate(self.labels) if not math.isnan(rates[k])]
+            parts.append(Text(f"t = {self.agent.last_t:.1f} s   delivered rate at the base (measured, "
+                              f"packets per slot): {', '.join(flows) or '-'}"))
+        parts.append(Text("q or Ctrl-C: stop every robot", style="bold"))
+        return Group(*parts)
+
+    def _draw(self) -> None:
+        with Live(self._render(), console=console, refresh_per_second=4, transient=False) as live:
+            while not self._stop.wait(0.5):
+                live.update(self._render())
+            live.update(self._render())
+
+    def _read_keys(self) -> None:
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        try:
+            saved = termios.tcgetattr(fd)
+        except termios.error:
+            return
+        try:
+            tty.setcbreak(fd)
+            while not self._stop.is_set():
+                ready, _, _ = select.select([fd], [], [], 0.1)
+                if not ready:
+                    continue
+                key = os.read(fd, 1)
+                if key in (b"q", b"Q") and self.base is not None:
+                    self.base.request_stop()
+        finally:
+            termios.tcsetattr(fd, termios.TCSADRAIN, saved)

@@ -1,0 +1,32 @@
+"""What a robot knows about each neighbour message it received, beyond the message itself.
+
+The controller's step takes the messages; a link-rate estimator (reception ratios from the
+sender's sequence numbers, RSSI) needs the record around each one. The onboard agent builds a
+:class:`ReceivedMessage` for every message its radio completed and keeps the round's records
+next to the inbox it hands to the step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from commsnav.core.control.messages import NeighbourMessage
+
+
+@dataclass(frozen=True)
+class ReceivedMessage:
+    """One neighbour message as it arrived.
+
+    Attributes:
+        message: the decoded message (its ``sender`` is the robot index).
+        seq: the sender's u16 message sequence number (+1 per broadcast, wraps at 65536), from
+            which gaps (lost broadcasts) are counted.
+        rssi_dbm: received signal strength of the message's last payload, dBm, or None when the
+            radio does not report it per packet (then the agent's last AT DB answer is used).
+        t: the receiver's clock when the message was completed, s.
+    """
+
+    message: NeighbourMessage
+    seq: int
+    rssi_dbm: float | None
+    t: float
