@@ -11,7 +11,7 @@ import pytest
 
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.deploy.agent import Agent
+from commsnav.deploy.agent import Agent, plan_of
 from commsnav.deploy.hardware import EmulatedTeam, open_hardware
 from commsnav.drivers.base import Geometry
 from commsnav.drivers.clock import MonotonicClock
@@ -42,9 +42,9 @@ def test_stale_pose_holds_the_robot_and_the_loop_keeps_talking(lab_tee, tmp_path
 
     sender = threading.Thread(target=localiser, daemon=True)
     sender.start()
-    hw = open_hardware(mission, "relay", replace(team.options("relay"), pose=f"udp:{port}"), clock)
+    hw = open_hardware(mission, "relay", replace(team.options("relay"), pose=f"udp:{port}"), clock, bytes(32))
     try:
-        agent = Agent(mission, plan, "relay", hw.radio, hw.base, hw.pose, clock, Geometry().offset,
+        agent = Agent(mission, plan_of(plan, 1), "relay", hw.radio, hw.base, hw.pose, clock, Geometry().offset,
                       tmp_path / "relay")
         status = agent.run(1.6)
         agent.finish(status)

@@ -40,7 +40,7 @@ def team_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("deploy-team")
     clock = ScaledClock(SCALE)
     team = EmulatedTeam(mission, clock, loss=0.1, seed=1, udp_ports={"scout": free_port()}).start()
-    run = TeamRun(mission, plan, team, clock, Geometry().offset)
+    run = TeamRun(mission, plan, team, clock, Geometry().offset, bytes(32))
     try:
         for rid in mission.ids:
             run.open(rid, out / rid)

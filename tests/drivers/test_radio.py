@@ -20,6 +20,7 @@ DIGI_EXAMPLE = bytes.fromhex(
     "7E 00 19 10 01 00 00 00 00 00 00 FF FF FF FE 00 00 48 65 6C 6C 6F 20 58 42 65 65 21 5A"
 )
 SERIAL = 0x0013A20040A1B2C0
+KEY = bytes(range(32))
 
 
 @pytest.fixture
@@ -85,17 +86,18 @@ def test_digi_xbee_opens_broadcasts_receives_and_reads_rssi(air, protocol, cls, 
 
 def test_radio_carries_chunked_messages_between_three_robots(air):
     _, ems = air(3)
-    radios = [XBeeRadio(e.port, i, n=8, k=3, team=0x4242, timeout=0.5).open() for i, e in enumerate(ems)]
+    radios = [XBeeRadio(e.port, i, n=8, k=3, team=0x4242, key=KEY, timeout=0.5).open() for i, e in enumerate(ems)]
     try:
         assert all(r.protocol == XBeeProtocol.DIGI_MESH for r in radios)
         msg = NeighbourMessage(0, 3.25, np.array([1.5, -2.0]), np.array([0.5, 0.25, 0.0]),
                                np.linspace(0, 1, 24).reshape(8, 3))
-        assert radios[0].broadcast(msg) == 2  # a 126-byte body: two payloads of <= 100 bytes
+        assert radios[0].broadcast(msg) == 2  # a 126-byte body: two frames of <= 100 bytes (16 for the tag)
         for r in radios[1:]:
             heard = []
             assert wait_for(lambda r=r, heard=heard: bool(heard.extend(r.drain()) or heard))
-            (got,) = heard
-            assert got.sender == 0 and got.t == 3.25
+            (rec,) = heard
+            got = rec.message
+            assert got.sender == 0 and got.t == 3.25 and rec.rssi_dbm is None  # DigiMesh: no RSSI per packet
             np.testing.assert_allclose(got.alpha, msg.alpha, rtol=1e-6)
             assert r.drain() == []  # drained
             assert r.heard_ratio(0) == 1.0
@@ -109,7 +111,7 @@ def test_radio_carries_chunked_messages_between_three_robots(air):
 
 def test_lossy_air_and_reception_ratio(air):
     _, ems = air(2, loss=0.5, seed=3)
-    tx, rx = (XBeeRadio(e.port, i, n=2, k=1, team=1, timeout=0.5).open() for i, e in enumerate(ems))
+    tx, rx = (XBeeRadio(e.port, i, n=2, k=1, team=1, key=KEY, timeout=0.5).open() for i, e in enumerate(ems))
     try:
         for t in range(40):
             tx.broadcast(NeighbourMessage(0, t, np.zeros(2), np.zeros(1), np.zeros((2, 1))))
@@ -141,7 +143,7 @@ def test_silent_radio_fails_fast():
     try:
         start = time.monotonic()
         with pytest.raises(HardwareError, match="no answer to AT AP within 0.3 s"):
-            XBeeRadio(os.ttyname(slave), 0, 2, 1, 0, timeout=0.3).open()
+            XBeeRadio(os.ttyname(slave), 0, 2, 1, 0, KEY, timeout=0.3).open()
         assert time.monotonic() - start < 1.5
     finally:
         os.close(master)
@@ -150,7 +152,7 @@ def test_silent_radio_fails_fast():
 
 def test_a_second_radio_with_the_same_id_is_reported(air):
     _, ems = air(2)
-    a, b = (XBeeRadio(e.port, 1, n=3, k=1, team=9, timeout=0.5).open() for e in ems)
+    a, b = (XBeeRadio(e.port, 1, n=3, k=1, team=9, key=KEY, timeout=0.5).open() for e in ems)
     try:
         b.broadcast(NeighbourMessage(1, 0.0, np.zeros(2), np.zeros(1), np.zeros((3, 1))))
         assert wait_for(lambda: a.drain() == [] and a.counters()["impostors"] == 1)
