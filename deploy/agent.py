@@ -205,7 +205,7 @@ class Agent:
             HardwareError: a device stopped answering.
         """
         t0 = self.clock.now() if t0 is None else t0
-        k = max(0, int(np.ceil((self.clock.now() - t0) / self.period - 0.01)))  # the next tick (1% late is on time)
+        k = max(0, int(np.ceil((self.clock.now() - t0) / self.period - 0.5)))  # a tick under half a period late runs
         try:
             while k * self.period <= duration + 1e-9:
                 self.clock.sleep(t0 + k * self.period - self.clock.now())

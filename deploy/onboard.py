@@ -35,6 +35,7 @@ from commsnav.drivers.radio import ControlFrame, RadioLink
 
 HELLO_EVERY = 0.5
 ACK_EVERY = 0.1
+READY_BEFORE = 0.3  # seconds before mission time 0 the agent is built (it then sleeps to tick 0)
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ def wait_for_start(
                 continue
         receiver.poll()
         now = clock.now()
-        if order is not None and now >= order.t0 - poll:
+        if order is not None and now >= order.t0 - READY_BEFORE:
             return order
         if now >= next_hello:
             next_hello = now + HELLO_EVERY

@@ -14,6 +14,7 @@ its ports through the real drivers (digi-xbee, basicmicro); the processes share 
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -45,6 +46,13 @@ class RehearsalOptions:
     packet_size: int | None = None
 
 
+def free_udp_port() -> int:
+    """A UDP port on the loopback that is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def base_robot(mission: Mission) -> str:
     """The robot the base station runs as: the mission's (first) access point."""
     for spec in mission.spec.robots:
@@ -70,7 +78,10 @@ class Rehearsal:
         if self.key_path.exists():
             self.key_path.unlink()
         self.key = new_key(self.key_path)
-        self.team = EmulatedTeam(mission, self.clock, opts.loss, opts.seed, world_channel=True)
+        # the world publishes every mobile robot's true pose over UDP, as a localiser would: a robot
+        # restarted mid-mission must know where it is (odometry would begin again at its start)
+        ports = {spec.id: free_udp_port() for spec in mission.spec.robots if not spec.is_static}
+        self.team = EmulatedTeam(mission, self.clock, opts.loss, opts.seed, udp_ports=ports, world_channel=True)
         self.base_id = base_robot(mission)
         self.robots = [r for r in mission.ids if r != self.base_id]
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -94,7 +105,7 @@ class Rehearsal:
             "--clock-scale", f"{self.opts.scale:g}", "--clock-origin", repr(self.clock.origin),
         ]
         if opts.motors_port is not None:
-            args += ["--motors", opts.motors_port]
+            args += ["--motors", opts.motors_port, "--pose", opts.pose]
         if self.opts.packet_size is not None:
             args += ["--packet-size", str(self.opts.packet_size)]
         log = (self.out / f"{robot}.out").open("ab")

@@ -67,7 +67,7 @@ def run_robot(
             return RunResult("interrupted" if stop.is_set() else "stopped")
         plan, t0, resume = order.plan, order.t0, order.waypoint
         extra = {"waited_for_base": True, "t0_clock": t0, "resumed_at_waypoint": resume,
-                 "started_at_mission_t": round(clock.now() - t0, 4)}
+                 "ready_at_mission_t": round(clock.now() - t0, 4)}
     duties = RobotDuties(hw.radio, index, clock, plan)
     agent = Agent(mission, plan, robot, hw.radio, hw.base, hw.pose, clock, offset, out,
                   {**meta, **extra}, traffic, duties)

@@ -185,7 +185,7 @@ class XBeeRadio:
         self.frames_sent: Counter[int] = Counter()
         self.unicast = {"sent": 0, "acked": 0, "failed": 0, "unaddressed": 0}
         self.decode_errors = 0
-        self.impostors = 0  # frames claiming to come from this robot's own index
+        self.impostors = 0  # authentic frames in this robot's name that it did not send (a twin radio)
         self.addresses: dict[int, XBee64BitAddress] = {}
         self._device: XBeeDevice | None = None
         self._inbox: deque[tuple[bytes, float | None, float]] = deque(maxlen=4096)
@@ -400,7 +400,7 @@ class XBeeRadio:
 
     def _on_receive(self, packet: Any, kind: ApiFrameType) -> None:
         rssi = -float(packet.rssi) if kind == ApiFrameType.RX_64 else None
-        verdict, frame = self.opener.open(bytes(packet.rf_data))
+        verdict, frame = self.opener.open(bytes(packet.rf_data), self.index, self.sealer.seq)
         if verdict != "ok" or frame is None:
             return
         if frame.sender == self.index:

@@ -152,8 +152,15 @@ class FrameOpener:
         self.replay = ReplayWindow(window)
         self.counters = AuthCounters()
 
-    def open(self, payload: bytes) -> tuple[Verdict, Frame | None]:
-        """The verdict on a payload and, when ``ok``, its frame."""
+    def open(self, payload: bytes, own: int | None = None, own_seq: int = 0) -> tuple[Verdict, Frame | None]:
+        """The verdict on a payload and, when ``ok``, its frame.
+
+        Args:
+            payload: the radio payload.
+            own: the receiver's own index: a frame in its name numbered at most ``own_seq`` (the
+                last number it used) is its own frame played back, a replay.
+            own_seq: the receiver's last sequence number.
+        """
         if len(payload) < OVERHEAD:
             self.counters.malformed += 1
             return "malformed", None
@@ -161,7 +168,7 @@ class FrameOpener:
         if frame is None:
             self.counters.bad_tag += 1
             return "bad_tag", None
-        if not self.replay.accept(frame.sender, frame.seq):
+        if (frame.sender == own and frame.seq <= own_seq) or not self.replay.accept(frame.sender, frame.seq):
             self.counters.replayed += 1
             return "replayed", None
         self.counters.accepted += 1

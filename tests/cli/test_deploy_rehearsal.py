@@ -1,0 +1,233 @@
+"""End to end: the base station and one agent process per robot on the emulated testbed.
+
+Every robot is its own ``commsnav deploy --robot ID`` process (no plan: it waits for the base)
+talking through the real digi-xbee and basicmicro libraries to emulated XBees and RoboClaws on
+pseudo-terminals; the base station runs here on the access point's emulated radio. The air
+delivers each frame with the simulated world's probability for the two robots' positions.
+Two rehearsals of a short lab-tee plan (its first waypoints): a clean one with an intruder
+(forged and replayed payloads) and an emergency stop, and a faulty one (20 % frame loss, an
+agent killed and restarted mid-mission, the base silent after a while). The clock runs at
+wall speed, so the 0.5 s stop promise is in real seconds; it is measured from the emulated
+RoboClaws' command history, not by timing the test.
+"""
+
+import csv
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.planner import plan_mission
+from commsnav.deploy.rehearsal import Rehearsal, RehearsalOptions
+from commsnav.drivers.testbed.xbee import BROADCAST, EmulatedXBee
+
+PLAN_SECONDS = 14.0  # the plan's waypoints up to here (the mission completes within the run)
+
+
+@pytest.fixture(scope="module")
+def short_plan():
+    mission = load_mission("lab-tee")
+    plan = plan_mission(mission, seed=0)
+    times, formations = plan.times_array(), plan.formations_array()
+    keep = int(np.searchsorted(times, PLAN_SECONDS)) + 1
+    return mission, times[:keep], formations[:keep]
+
+
+def wait_until(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def mission_time(reh):
+    agent = reh.agent_ref
+    return -1.0 if agent is None else agent.last_t
+
+
+def rows(path):
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def meta(out, rid):
+    return json.loads((out / rid / "run.json").read_text())
+
+
+def start(mission, times, formations, out, **opts):
+    reh = Rehearsal(mission, "lab-tee", out, RehearsalOptions(**opts)).set_plan(times, formations)
+    reh.start_hardware()
+    reh.spawn_all()
+    thread = threading.Thread(target=reh.run_base, name="base", daemon=True)
+    thread.start()
+    return reh, thread
+
+
+@pytest.fixture(scope="module")
+def clean_run(short_plan, tmp_path_factory):
+    """No extra loss; an intruder records, replays and forges frames; then the emergency stop."""
+    mission, times, formations = short_plan
+    out = tmp_path_factory.mktemp("clean")
+    reh, thread = start(mission, times, formations, out, duration=30.0, seed=2)
+    captured, injected = [], {"forged": 0, "replayed": 0}
+    intruder = EmulatedXBee(reh.team.air, 0x0013A2004FFFFFFF, "intruder")
+    intruder.deliver = lambda source, payload, broadcast, rssi: captured.append(payload)
+    try:
+        assert wait_until(lambda: mission_time(reh) >= 4.0, 60), (out / "relay.out").read_text()
+        old = list(captured[:40])
+        assert wait_until(lambda: mission_time(reh) >= 9.0, 30)
+        for payload in old:  # replayed three times each: at most the first can be new to a robot
+            for _ in range(3):
+                reh.team.air.carry(intruder, BROADCAST, payload)
+                injected["replayed"] += 1
+        rng = np.random.default_rng(0)
+        for payload in old[:20]:
+            corrupted = bytearray(payload)
+            corrupted[int(rng.integers(len(payload)))] ^= 0x10
+            forged = payload[:8] + bytes(rng.integers(0, 256, len(payload) - 8, dtype=np.uint8))
+            for bad in (bytes(corrupted), forged):
+                reh.team.air.carry(intruder, BROADCAST, bad)
+                injected["forged"] += 1
+        assert wait_until(lambda: mission_time(reh) >= 20.0, 30)
+        pressed = reh.clock.now()
+        reh.base_ref.request_stop()  # the key press
+        thread.join(timeout=30)
+        codes = reh.wait(timeout=30)
+        stopped = {rid: m.stopped_since(pressed) for rid, m in reh.team.motors.items()}
+    finally:
+        reh.stop.set()
+        thread.join(timeout=10)
+        reh.close()
+    return mission, out, reh, codes, injected, pressed, stopped
+
+
+def test_plan_dispatched_acknowledged_and_team_started_together(clean_run, short_plan):
+    mission, out, reh, codes, *_ = clean_run
+    assert codes == {"relay": 0, "scout": 0}
+    base = meta(out, "ap")
+    dispatch = base["deploy"]["base"]["dispatch_s"]
+    assert set(dispatch) == {"relay", "scout"} and all(v is not None and v < 10 for v in dispatch.values())
+    t0 = base["deploy"]["base"]["t0_clock"]
+    for rid in ("relay", "scout"):
+        m = meta(out, rid)
+        assert m["waited_for_base"] and m["plan_digest"] == reh.base_ref.links[mission.index(rid)].digest.hex()
+        assert abs(m["t0_clock"] - t0) < 0.05  # the START's mission time, on one shared clock
+        assert -1.0 < m["ready_at_mission_t"] < 0.0  # plan and START held before mission time 0
+    for rid in ("ap", "relay", "scout"):  # everyone's first round at mission time 0, on time
+        assert float(rows(out / rid / "log.csv")[0]["t"]) == 0.0
+        assert float(rows(out / rid / "radio.csv")[0]["late"]) < 0.05
+
+
+def test_flow_packets_cross_two_hops_and_the_logged_rate_is_the_counted_packets(clean_run):
+    mission, out, *_ = clean_run
+    flows = meta(out, "ap")["deploy"]["flows"][0]
+    assert flows["received"] > 200 and sum(v for h, v in flows["hops"].items() if int(h) >= 2) > 0
+    relay = meta(out, "relay")["deploy"]["flows"][0]
+    assert relay["forwarded"] > 0
+    window = round(mission.spec.simulation.window * mission.spec.simulation.packet_rate)
+    table = rows(out / "ap" / "flows.csv")
+    log = rows(out / "ap" / "log.csv")
+    assert len(table) == len(log)
+    slots = np.array([int(r["slots"]) for r in table])
+    received = np.array([int(r["received"]) for r in table])
+    per_slot = []  # an oracle: every round's new packets spread over its slots, the last `window` slots
+    for i in range(len(table)):
+        new_slots = slots[i] - (slots[i - 1] if i else 0)
+        new = received[i] - (received[i - 1] if i else 0)
+        if new_slots:
+            per_slot.extend([new / new_slots] * int(new_slots))
+        expected = np.sum(per_slot[-window:]) / min(window, len(per_slot)) if per_slot else 0.0
+        assert float(table[i]["rate"]) == pytest.approx(expected, abs=2e-5)
+        assert float(log[i]["rate_scout_ap"]) == float(table[i]["rate"])
+    assert max(float(r["rate"]) for r in table) > 0.3
+
+
+def test_forged_and_replayed_payloads_are_dropped_and_counted(clean_run):
+    _, out, _, _, injected, *_ = clean_run
+    radios = {rid: meta(out, rid)["deploy"]["radio"] for rid in ("ap", "relay", "scout")}
+    assert sum(r["bad_tag"] for r in radios.values()) == 3 * injected["forged"]
+    assert sum(r["replayed"] for r in radios.values()) >= 3 * injected["replayed"] * 2 / 3
+    assert all(r["impostors"] == 0 and r["decode_errors"] == 0 for r in radios.values())
+
+
+def test_emergency_stop_brings_every_robot_to_zero_within_half_a_second(clean_run):
+    _, out, _, _, _, pressed, stopped = clean_run
+    assert set(stopped) == {"relay", "scout"}
+    for rid, since in stopped.items():
+        assert since is not None and since - pressed <= 0.5, (rid, since - pressed)
+        m = meta(out, rid)
+        assert m["status"] == "stopped" and m["deploy"]["stopped_at_clock"] - pressed <= 0.5
+    assert meta(out, "ap")["status"] == "stopped"
+
+
+def test_no_logged_row_is_lost(clean_run):
+    _, out, *_ = clean_run
+    for rid in ("ap", "relay", "scout"):
+        m = meta(out, rid)
+        n = m["deploy"]["rounds"]
+        for name in ("log.csv", "radio.csv", "flows.csv"):
+            assert len(rows(out / rid / name)) == n, (rid, name)
+        t = np.array([float(r["t"]) for r in rows(out / rid / "log.csv")])
+        assert np.all(np.diff(t) > 0)  # one row per round, none repeated
+
+
+@pytest.fixture(scope="module")
+def faulty_run(short_plan, tmp_path_factory):
+    """20 % frame loss; the relay killed and restarted; the base goes silent after a while."""
+    mission, times, formations = short_plan
+    out = tmp_path_factory.mktemp("faulty")
+    reh, thread = start(mission, times, formations, out, duration=34.0, loss=0.2, seed=3)
+    try:
+        assert wait_until(lambda: mission_time(reh) >= 5.0, 60), (out / "relay.out").read_text()
+        reh.kill("relay")
+        killed_rows = rows(out / "relay" / "log.csv")
+        time.sleep(1.0)
+        reh.spawn("relay")
+        assert wait_until(lambda: mission_time(reh) >= 15.0, 40)
+        silent_from = mission_time(reh)
+        reh.team.radios["ap"].silent = True  # the base station goes off the air
+        reh.team.air.radios.remove(reh.team.radios["ap"])
+        codes = reh.wait(timeout=40)
+    finally:
+        reh.stop.set()
+        thread.join(timeout=30)
+        reh.close()
+    return mission, out, reh, codes, killed_rows, silent_from
+
+
+def test_with_frame_loss_a_restart_and_a_silent_base_the_mission_completes(faulty_run):
+    mission, out, reh, codes, killed_rows, silent_from = faulty_run
+    assert codes == {"relay": 0, "scout": 0}
+    last = len(reh._times) - 1
+    # the sensing robot completes its part of the plan; the relay, restarted, makes progress after
+    # the restart (it ends at waypoint 6 of 8 in this world: it slides along a wall with a negative margin)
+    assert meta(out, "scout")["final_waypoint"] == last
+    assert meta(out, "relay")["final_waypoint"] >= int(killed_rows[-1]["waypoint"]) + 3
+    for rid in ("relay", "scout"):
+        m = meta(out, rid)
+        assert m["status"] == "finished", rid
+        log = rows(out / rid / "log.csv")
+        assert float(log[-1]["t"]) >= 33.0  # carried on long after the base went silent
+        assert any(float(r["t"]) > silent_from and int(r["waypoint"]) > int(log[0]["waypoint"]) for r in log)
+    assert meta(out, "scout")["deploy"]["radio"]["unicast"]["failed"] > 0  # the loss was real
+
+
+def test_a_killed_agent_rejoins_and_resumes_from_its_waypoint(faulty_run):
+    mission, out, reh, _, killed_rows, _ = faulty_run
+    log = rows(out / "relay" / "log.csv")
+    assert log[: len(killed_rows)] == killed_rows  # nothing written before the kill was lost
+    after = log[len(killed_rows):]
+    assert after and float(after[0]["t"]) > float(killed_rows[-1]["t"]) + 0.5
+    assert int(after[0]["waypoint"]) >= int(killed_rows[-1]["waypoint"])
+    m = meta(out, "relay")
+    assert m["resumed_at_waypoint"] >= int(killed_rows[-1]["waypoint"]) > 0
+    events = meta(out, "ap")["deploy"]["base"]["events"]
+    assert any("relay announced itself again" in e["event"] for e in events)
+    with (out / "relay" / "log.csv").open() as fh:
+        text = fh.read()
+    assert text.endswith("\n") and all(len(line.split(",")) == len(log[0]) for line in text.splitlines())
