@@ -361,7 +361,7 @@ class XBeeRadio:
             "malformed": a.malformed, "chunks": r.chunks, "delivered": r.delivered,
             "rejected": r.rejected, "duplicates": r.duplicates, "stale": r.stale,
             "decode_errors": self.decode_errors, "impostors": self.impostors,
-            "unicast": dict(self.unicast),
+            "unicast": dict(self.unicast), "frames_by_kind": {str(k): v for k, v in sorted(self.frames_sent.items())},
         }
 
     def close(self) -> None:
