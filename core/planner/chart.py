@@ -26,15 +26,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from shapely.geometry import MultiPoint, Point
 from shapely.geometry.base import BaseGeometry
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from commsnav.core.arrays import FloatArray, IntArray
 
 CHART_TOL = 0.01  # m; the chart keeps this much more clearance than validity needs
 BOUNDARY_STEP = 0.2  # m; boundary sampling of the Voronoi skeleton
@@ -308,9 +306,14 @@ def build_chart(skeleton: Skeleton, key: tuple[int, ...]) -> Chart:
             stack.pop()
             if stack:
                 seq.append(stack[-1][0])
-    pts = skeleton.nodes[np.asarray(seq)]
+    return polyline_chart(skeleton.region, skeleton.nodes[np.asarray(seq)])
+
+
+def polyline_chart(region: BaseGeometry, points: FloatArray) -> Chart:
+    """The chart of a polyline in ``region`` (stations every STATION_STEP along it)."""
+    pts = np.asarray(points, dtype=np.float64)
     pts = pts if len(pts) > 1 else np.vstack([pts, pts + [1e-6, 0.0]])
-    return _ribbon(skeleton.region, _subdivide(pts))
+    return _ribbon(region, _subdivide(pts))
 
 
 def _subdivide(pts: FloatArray) -> FloatArray:

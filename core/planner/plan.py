@@ -11,12 +11,10 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import DataError
-
-FloatArray = npt.NDArray[np.float64]
 
 PLAN_FORMAT = "commsnav-plan"
 PLAN_VERSION = 1
@@ -63,7 +61,8 @@ class PlanSettings(_Frozen):
     """Planner settings the plan was made with."""
 
     algorithm: Literal["rrtconnect", "rrtstar"]
-    seed: int = Field(description="Seed of the planner's generator: same seed, same plan.")
+    seed: int = Field(description="Seed of the planner's generator: same seed, same plan "
+                      "when statistics.deadline_stages is empty.")
     time_limit: float = Field(gt=0.0, description="Seconds allowed for the whole plan.")
     margin: float = Field(description="Required routing slack s at every checked formation.")
     confidence: float = Field(description="Confidence the routing was solved with (eq. 4).")
@@ -93,6 +92,9 @@ class PlanStatistics(_Frozen):
                                    "(tree certificate, warm start).")
     path_length: float = Field(ge=0.0, description="Distance travelled by all robots, m.")
     raw_path_length: float = Field(ge=0.0, description="The same before shortcutting, m.")
+    deadline_stages: list[str] = Field(
+        default_factory=list, description="Stages that stopped on their deadline (goal, "
+        "placement, rrt, shortcut); empty means the plan depends only on mission and seed.")
 
 
 class PlanStations(_Frozen):
