@@ -47,36 +47,48 @@ def register(app: typer.Typer) -> None:
 def deploy(
     mission: MissionArg = None,
     robot: Annotated[
-        str | None, typer.Option("--robot", help="Id of the robot this agent drives (with --base: the access point).")
+        str | None,
+        typer.Option("--robot", help="Id of the robot this agent drives (with --base: the access point)."),
     ] = None,
     plan_file: Annotated[
-        Path | None, typer.Option("--plan", help="plan.json: the base dispatches it; a robot given it runs it at once.")
+        Path | None,
+        typer.Option("--plan", help="plan.json: the base dispatches it; a robot given it runs it at once."),
     ] = None,
     base: Annotated[
-        bool, typer.Option("--base", help="Run the base station at the access point: dispatch, start, watch, stop.")
+        bool,
+        typer.Option(
+            "--base", help="Run the base station at the access point: dispatch, start, watch, stop."
+        ),
     ] = False,
     radio: Annotated[str | None, typer.Option("--radio", help="XBee serial port, e.g. /dev/xbee0.")] = None,
     motors: Annotated[
         str | None, typer.Option("--motors", help="RoboClaw serial port (optional for a static robot).")
     ] = None,
     key: Annotated[
-        Path | None, typer.Option("--key", help="The mission's radio key file (every payload is authenticated).")
+        Path | None,
+        typer.Option("--key", help="The mission's radio key file (every payload is authenticated)."),
     ] = None,
     new_key_file: Annotated[
-        Path | None, typer.Option("--new-key", help="Write a new random mission key to FILE (mode 0600) and exit.")
+        Path | None,
+        typer.Option("--new-key", help="Write a new random mission key to FILE (mode 0600) and exit."),
     ] = None,
     pose: Annotated[
         str, typer.Option("--pose", help="odometry, or udp:PORT for 't x y theta' lines.")
     ] = "odometry",
     duration: Annotated[
-        float | None, typer.Option("--duration", min=0.1, help="Mission seconds to run (default: the mission's).")
+        float | None,
+        typer.Option("--duration", min=0.1, help="Mission seconds to run (default: the mission's)."),
     ] = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Log directory (default runs/deploy-...).")
     ] = None,
     dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Rehearse the whole team: the base here, one agent process per "
-                           "robot, emulated radios, motor controllers and channel.")
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="Rehearse the whole team: the base here, one agent process per "
+            "robot, emulated radios, motor controllers and channel.",
+        ),
     ] = False,
     heading: Annotated[float, typer.Option("--heading", help="Initial heading for odometry, rad.")] = 0.0,
     radio_baud: Annotated[int, typer.Option("--radio-baud", help="XBee baud rate (its BD).")] = 115200,
@@ -88,31 +100,42 @@ def deploy(
         float, typer.Option("--dispatch-timeout", min=1.0, help="Base: seconds to get every robot its plan.")
     ] = 60.0,
     lead: Annotated[
-        float, typer.Option("--lead", min=0.5, help="Base: seconds between the START broadcast and mission time 0.")
+        float,
+        typer.Option("--lead", min=0.5, help="Base: seconds between the START broadcast and mission time 0."),
     ] = 2.0,
     packet_size: Annotated[
-        int | None, typer.Option("--packet-size", min=1, help="Data bytes per flow test packet (default: a full frame).")
+        int | None,
+        typer.Option("--packet-size", min=1, help="Data bytes per flow test packet (default: a full frame)."),
     ] = None,
     flow_in: Annotated[
-        list[str] | None, typer.Option("--flow-in", help="FLOW=PORT: at the source, send the datagrams of local "
-                                       "UDP port PORT instead of the test pattern (FLOW as SRC_DST).")
+        list[str] | None,
+        typer.Option(
+            "--flow-in",
+            help="FLOW=PORT: at the source, send the datagrams of local "
+            "UDP port PORT instead of the test pattern (FLOW as SRC_DST).",
+        ),
     ] = None,
     flow_out: Annotated[
-        list[str] | None, typer.Option("--flow-out", help="FLOW=PORT: at the destination, write the flow's "
-                                       "data to local UDP port PORT.")
+        list[str] | None,
+        typer.Option(
+            "--flow-out", help="FLOW=PORT: at the destination, write the flow's data to local UDP port PORT."
+        ),
     ] = None,
     loss: Annotated[
-        float, typer.Option("--loss", min=0.0, max=1.0, help="Dry run: extra chance an emulated frame is lost.")
+        float,
+        typer.Option("--loss", min=0.0, max=1.0, help="Dry run: extra chance an emulated frame is lost."),
     ] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Dry run: seed of the emulated channel.")] = 0,
     time_scale: Annotated[
         float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, help="Dry run: clock speed-up.")
     ] = 1.0,
     clock_scale: Annotated[
-        float | None, typer.Option("--clock-scale", hidden=True, help="Rehearsal robots: the shared clock's speed.")
+        float | None,
+        typer.Option("--clock-scale", hidden=True, help="Rehearsal robots: the shared clock's speed."),
     ] = None,
     clock_origin: Annotated[
-        float | None, typer.Option("--clock-origin", hidden=True, help="Rehearsal robots: the shared clock's origin.")
+        float | None,
+        typer.Option("--clock-origin", hidden=True, help="Rehearsal robots: the shared clock's origin."),
     ] = None,
 ) -> None:
     """Deploy a team: the base station (--base), one robot (--robot), or a rehearsal (--dry-run).
@@ -127,7 +150,9 @@ def deploy(
     """
     if new_key_file is not None:
         new_key(new_key_file)
-        console.print(f"wrote a new mission key to {new_key_file} (mode 0600): copy it to the base and every robot")
+        console.print(
+            f"wrote a new mission key to {new_key_file} (mode 0600): copy it to the base and every robot"
+        )
         return
     if mission is None:
         _bad("give a MISSION (a file or a bundled name)")
@@ -153,7 +178,10 @@ def deploy(
     if radio is None:
         _bad("give --radio PORT (the XBee), or --dry-run to rehearse with emulated hardware")
     if key is None:
-        _bad("give --key FILE: every radio payload is authenticated (commsnav deploy --new-key FILE writes one)")
+        _bad(
+            "give --key FILE: every radio payload is authenticated "
+            "(commsnav deploy --new-key FILE writes one)"
+        )
     secret, warning = read_key(key)
     if warning:
         err_console.print(f"warning: {warning}")
@@ -171,20 +199,54 @@ def deploy(
     meta = {"dry_run": clock_scale is not None, "hardware": hw.info}
     try:
         if base:
-            console.print(f"base station {robot}: radio {radio} ({hw.radio.protocol_name}); logging to {out}.")
-            result = _with_live(loaded, lambda stop, view: run_base(
-                loaded, robot, hw, clock, Geometry().offset, out, seconds, stop, plan.times_array(),
-                plan.formations_array(), meta, traffic, dispatch_timeout, lead,
-                lambda b: setattr(view, "base", b), lambda a: setattr(view, "agent", a),
-            ))
+            console.print(
+                f"base station {robot}: radio {radio} ({hw.radio.protocol_name}); logging to {out}."
+            )
+            result = _with_live(
+                loaded,
+                lambda stop, view: run_base(
+                    loaded,
+                    robot,
+                    hw,
+                    clock,
+                    Geometry().offset,
+                    out,
+                    seconds,
+                    stop,
+                    plan.times_array(),
+                    plan.formations_array(),
+                    meta,
+                    traffic,
+                    dispatch_timeout,
+                    lead,
+                    lambda b: setattr(view, "base", b),
+                    lambda a: setattr(view, "agent", a),
+                ),
+            )
         else:
-            robot_plan = None if plan_file is None else plan_of(read_plan(plan_file, loaded), loaded.index(robot))
-            console.print(f"{robot}: radio {radio} ({hw.radio.protocol_name}), motors {motors}, pose "
-                          f"{hw.pose.name}; {'running its plan' if robot_plan else 'waiting for the base'}; "
-                          f"logging to {out}. Ctrl-C stops.")
-            result = _as_robot(lambda stop: run_robot(
-                loaded, robot, hw, clock, Geometry().offset, out, seconds, stop, robot_plan, meta, traffic,
-            ))
+            robot_plan = (
+                None if plan_file is None else plan_of(read_plan(plan_file, loaded), loaded.index(robot))
+            )
+            console.print(
+                f"{robot}: radio {radio} ({hw.radio.protocol_name}), motors {motors}, pose "
+                f"{hw.pose.name}; {'running its plan' if robot_plan else 'waiting for the base'}; "
+                f"logging to {out}. Ctrl-C stops."
+            )
+            result = _as_robot(
+                lambda stop: run_robot(
+                    loaded,
+                    robot,
+                    hw,
+                    clock,
+                    Geometry().offset,
+                    out,
+                    seconds,
+                    stop,
+                    robot_plan,
+                    meta,
+                    traffic,
+                )
+            )
     finally:
         hw.close()
     _finish(result, out)
@@ -198,7 +260,9 @@ def _traffic(mission: Mission, flow_in: list[str], flow_out: list[str], size: in
         for item in items:
             label, _, port = item.partition("=")
             if label not in labels or not port.isdigit() or not 0 < int(port) < 65536:
-                raise ValueError(f"{option} expects FLOW=PORT with FLOW one of {', '.join(labels)}, got {item!r}")
+                raise ValueError(
+                    f"{option} expects FLOW=PORT with FLOW one of {', '.join(labels)}, got {item!r}"
+                )
             out[labels.index(label)] = int(port)
         return out
 
@@ -250,12 +314,16 @@ def _as_robot(body: Any) -> RunResult:
 
 
 def _rehearse(mission: Mission, mission_arg: str, plan: Plan, out: Path, opts: RehearsalOptions) -> RunResult:
-    rehearsal = Rehearsal(mission, mission_arg, out, opts).set_plan(plan.times_array(), plan.formations_array())
+    rehearsal = Rehearsal(mission, mission_arg, out, opts).set_plan(
+        plan.times_array(), plan.formations_array()
+    )
     rehearsal.start_hardware()
     try:
         rehearsal.spawn_all()
-        console.print(f"rehearsal: base station {rehearsal.base_id} here, {', '.join(rehearsal.robots)} in their "
-                      f"own processes on emulated hardware (extra loss {opts.loss:g}); logging to {out}.")
+        console.print(
+            f"rehearsal: base station {rehearsal.base_id} here, {', '.join(rehearsal.robots)} in their "
+            f"own processes on emulated hardware (extra loss {opts.loss:g}); logging to {out}."
+        )
         result = _with_live(mission, lambda stop, view: _rehearsal_base(rehearsal, stop, view))
         codes = rehearsal.wait(timeout=30.0)
         failed = {r: c for r, c in codes.items() if c not in (0,)}
@@ -277,8 +345,11 @@ def _finish(result: RunResult, out: Path) -> None:
         _summary(agent, result.status, out)
     if result.base is not None:
         times = result.base.summary()["dispatch_s"]
-        console.print("plan dispatch: " + ", ".join(f"{r} {v:.2f} s" if v is not None else f"{r} -"
-                                                      for r, v in times.items()), highlight=False)
+        console.print(
+            "plan dispatch: "
+            + ", ".join(f"{r} {v:.2f} s" if v is not None else f"{r} -" for r, v in times.items()),
+            highlight=False,
+        )
     if result.status == "interrupted":
         err_console.print(f"interrupted: motors stopped, log kept in {out}")
         raise typer.Exit(common.EXIT_INTERRUPTED)
@@ -288,8 +359,9 @@ def _finish(result: RunResult, out: Path) -> None:
 
 def _summary(agent: Agent, status: str, out: Path) -> None:
     s = agent.stats
-    heard = ", ".join(f"{agent.ids[j]} {agent.radio.heard_ratio(j):.0%}" for j in range(len(agent.ids))
-                      if j != agent.index)
+    heard = ", ".join(
+        f"{agent.ids[j]} {agent.radio.heard_ratio(j):.0%}" for j in range(len(agent.ids)) if j != agent.index
+    )
     console.print(
         f"{agent.robot}: {status} at t = {agent.last_t:.1f} s, {s.rounds} rounds "
         f"({s.late} late, {s.held} held), waypoint {agent.waypoint}, {s.distance:.2f} m driven; "
@@ -298,10 +370,14 @@ def _summary(agent: Agent, status: str, out: Path) -> None:
     )
     counters = agent.radio.counters()
     if counters.get("impostors", 0):
-        err_console.print(f"warning: {counters['impostors']} frames from another radio using the id {agent.robot}")
+        err_console.print(
+            f"warning: {counters['impostors']} frames from another radio using the id {agent.robot}"
+        )
     if counters.get("bad_tag", 0) or counters.get("replayed", 0):
-        err_console.print(f"warning: dropped {counters['bad_tag']} payloads with a wrong tag (forged, corrupted "
-                          f"or another mission's) and {counters['replayed']} replayed ones")
+        err_console.print(
+            f"warning: dropped {counters['bad_tag']} payloads with a wrong tag (forged, corrupted "
+            f"or another mission's) and {counters['replayed']} replayed ones"
+        )
 
 
 def _handle_sigint(handler: Any) -> Any:

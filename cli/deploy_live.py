@@ -31,8 +31,17 @@ def _num(value: float | None, fmt: str = ".2f") -> str:
 def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
     """The table of robots (one row each)."""
     table = Table(title="team (as heard at the base)", expand=False)
-    for col in ("robot", "state", "heard", "x", "y", "waypoint", *[f"margin {lab}" for lab in labels],
-                "links (share of broadcasts heard)", "rssi"):
+    for col in (
+        "robot",
+        "state",
+        "heard",
+        "x",
+        "y",
+        "waypoint",
+        *[f"margin {lab}" for lab in labels],
+        "links (share of broadcasts heard)",
+        "rssi",
+    ):
         table.add_column(col)
     for r in rows:
         age = r["age"]
@@ -40,10 +49,15 @@ def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
         style = "yellow" if stale or age is None else ""
         margins = list(r["margins"]) + [None] * (len(labels) - len(r["margins"]))
         table.add_row(
-            r["robot"], r["state"], "-" if age is None else f"{age:.1f} s ago", _num(r["x"]), _num(r["y"]),
+            r["robot"],
+            r["state"],
+            "-" if age is None else f"{age:.1f} s ago",
+            _num(r["x"]),
+            _num(r["y"]),
             "-" if r["waypoint"] is None else f"{r['waypoint']}/{r['waypoints'] - 1}",
             *[_num(m, "+.3f") for m in margins],
-            " ".join(f"{k} {v:.0%}" for k, v in r["heard"].items()) or "-", _num(r["rssi"], ".0f"),
+            " ".join(f"{k} {v:.0%}" for k, v in r["heard"].items()) or "-",
+            _num(r["rssi"], ".0f"),
             style=style,
         )
     return table
@@ -86,8 +100,12 @@ class LiveView:
         if self.agent is not None:
             rates = self.agent.measured()
             flows = [f"{lab} {rates[k]:.3f}" for k, lab in enumerate(self.labels) if not math.isnan(rates[k])]
-            parts.append(Text(f"t = {self.agent.last_t:.1f} s   delivered rate at the base (measured, "
-                              f"packets per slot): {', '.join(flows) or '-'}"))
+            parts.append(
+                Text(
+                    f"t = {self.agent.last_t:.1f} s   delivered rate at the base (measured, "
+                    f"packets per slot): {', '.join(flows) or '-'}"
+                )
+            )
         parts.append(Text("q or Ctrl-C: stop every robot", style="bold"))
         return Group(*parts)
 

@@ -134,9 +134,19 @@ class Agent:
     """
 
     def __init__(
-        self, mission: Mission, plan: RobotPlan, robot: str, radio: RadioLink, base: Base, pose: PoseSource,
-        clock: Clock, offset: float, log_dir: Path | None = None, meta: dict[str, Any] | None = None,
-        traffic: TrafficOptions | None = None, duties: Duties | None = None,
+        self,
+        mission: Mission,
+        plan: RobotPlan,
+        robot: str,
+        radio: RadioLink,
+        base: Base,
+        pose: PoseSource,
+        clock: Clock,
+        offset: float,
+        log_dir: Path | None = None,
+        meta: dict[str, Any] | None = None,
+        traffic: TrafficOptions | None = None,
+        duties: Duties | None = None,
     ) -> None:
         self.mission, self.robot, self.radio, self.base, self.pose_source = mission, robot, radio, base, pose
         self.clock, self.offset, self.plan, self.duties = clock, offset, plan, duties
@@ -155,8 +165,15 @@ class Agent:
         opts = traffic or TrafficOptions()
         sim = mission.spec.simulation
         self.traffic = FlowTraffic(
-            self.index, [(f.source, f.destination) for f in spec.flows], sim.packet_rate, sim.window, radio,
-            np.random.default_rng(opts.seed), opts.packet_size, opts.udp_in, opts.udp_out,
+            self.index,
+            [(f.source, f.destination) for f in spec.flows],
+            sim.packet_rate,
+            sim.window,
+            radio,
+            np.random.default_rng(opts.seed),
+            opts.packet_size,
+            opts.udp_in,
+            opts.udp_out,
         )
         self.rows: dict[int, FloatArray] = {}  # latest routing row (N, K) heard from each robot
         self.received: list[ReceivedMessage] = []  # this round's messages with seq and RSSI
@@ -205,7 +222,9 @@ class Agent:
             HardwareError: a device stopped answering.
         """
         t0 = self.clock.now() if t0 is None else t0
-        k = max(0, int(np.ceil((self.clock.now() - t0) / self.period - 0.5)))  # a tick under half a period late runs
+        k = max(
+            0, int(np.ceil((self.clock.now() - t0) / self.period - 0.5))
+        )  # a tick under half a period late runs
         try:
             while k * self.period <= duration + 1e-9:
                 self.clock.sleep(t0 + k * self.period - self.clock.now())
@@ -247,8 +266,10 @@ class Agent:
             self._slot_t = t
         # the wheels had the time since the last command to change speed (late rounds: longer)
         dt = self.period if self.stats.rounds == 0 else min(max(t - self.last_t, 0.0), 5 * self.period)
-        achieved = np.zeros(2) if self.stopped else self.base.command(
-            np.zeros(2) if held else velocity, float(pose[2]), dt
+        achieved = (
+            np.zeros(2)
+            if self.stopped
+            else self.base.command(np.zeros(2) if held else velocity, float(pose[2]), dt)
         )
         if self.last_point is not None:
             self.stats.distance += float(np.linalg.norm(point - self.last_point))
@@ -339,9 +360,16 @@ class Agent:
         self._status_seq += 1
         point = self.last_point if self.last_point is not None else self.mission.starts[self.index]
         status = Status(
-            self.index, self._status_seq, float(t), float(point[0]), float(point[1]), self.waypoint, RUNNING,
+            self.index,
+            self._status_seq,
+            float(t),
+            float(point[0]),
+            float(point[1]),
+            self.waypoint,
+            RUNNING,
             None if self.stats.rssi_dbm is None else int(self.stats.rssi_dbm),
-            tuple(float(m) for m in self.state.routing.margin), tuple(self.heard_ratios()),
+            tuple(float(m) for m in self.state.routing.margin),
+            tuple(self.heard_ratios()),
         )
         self._relayed.add((self.index, self._status_seq & 0xFFFF))
         self.radio.send(STATUS, status.encode())
@@ -363,8 +391,12 @@ def own_schedule(mission: Mission, index: int, plan: RobotPlan) -> WaypointSched
 
 def robot_plans(times: FloatArray, formations: FloatArray) -> list[RobotPlan]:
     """Every robot's part of a plan (times (W,), formations (W, N, 2))."""
-    return [RobotPlan(np.asarray(times, dtype=np.float64).copy(), np.asarray(formations[:, i], dtype=np.float64).copy())
-            for i in range(formations.shape[1])]
+    return [
+        RobotPlan(
+            np.asarray(times, dtype=np.float64).copy(), np.asarray(formations[:, i], dtype=np.float64).copy()
+        )
+        for i in range(formations.shape[1])
+    ]
 
 
 def plan_of(plan: Any, index: int) -> RobotPlan:

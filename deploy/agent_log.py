@@ -55,14 +55,27 @@ class AgentLog:
         self._flows = _Csv(directory / "flows.csv", FLOW_COLUMNS)
 
     def round(
-        self, t: float, point: FloatArray, speed: float, held: bool, received: list[ReceivedMessage], late: float
+        self,
+        t: float,
+        point: FloatArray,
+        speed: float,
+        held: bool,
+        received: list[ReceivedMessage],
+        late: float,
     ) -> None:
         """Append one round's rows to every file."""
         a = self.agent
         routing = a.state.routing
         row: list[Any] = [
-            round(t, 4), a.robot, a.role, round(float(point[0]), 5), round(float(point[1]), 5),
-            a.waypoint, round(speed, 4), int(held), 0,
+            round(t, 4),
+            a.robot,
+            a.role,
+            round(float(point[0]), 5),
+            round(float(point[1]), 5),
+            a.waypoint,
+            round(speed, 4),
+            int(held),
+            0,
         ]
         for k, rate in enumerate(a.measured()):
             row += ["nan" if math.isnan(rate) else round(float(rate), 5), round(float(routing.margin[k]), 5)]
@@ -84,14 +97,28 @@ class AgentLog:
         s = a.stats
         heard = {a.ids[j]: round(v, 3) for j, v in enumerate(a.heard_ratios()) if j != a.index}
         self.run.finish(
-            status, None, events=s.notices, final_t=round(a.last_t, 4), final_position=a.last_point,
-            final_alpha=a.state.routing.alpha, final_waypoint=a.waypoint,
+            status,
+            None,
+            events=s.notices,
+            final_t=round(a.last_t, 4),
+            final_position=a.last_point,
+            final_alpha=a.state.routing.alpha,
+            final_waypoint=a.waypoint,
             deploy={
-                "rounds": s.rounds, "late_rounds": s.late, "held_rounds": s.held, "messages_sent": s.sent,
-                "chunks_sent": s.chunks, "messages_heard": s.heard, "heard_ratio": heard,
-                "rssi_dbm_last": s.rssi_dbm, "distance": round(s.distance, 4), "radio": a.radio.counters(),
-                "statuses_relayed": s.statuses_relayed, "stopped_at_clock": s.stopped_at,
-                "flows": a.traffic.summary(), **extra,
+                "rounds": s.rounds,
+                "late_rounds": s.late,
+                "held_rounds": s.held,
+                "messages_sent": s.sent,
+                "chunks_sent": s.chunks,
+                "messages_heard": s.heard,
+                "heard_ratio": heard,
+                "rssi_dbm_last": s.rssi_dbm,
+                "distance": round(s.distance, 4),
+                "radio": a.radio.counters(),
+                "statuses_relayed": s.statuses_relayed,
+                "stopped_at_clock": s.stopped_at,
+                "flows": a.traffic.summary(),
+                **extra,
             },
         )
 
@@ -100,16 +127,26 @@ class AgentLog:
         m = a.mission
         task = resolve_task(m)
         return {
-            "mission": m.name, "mission_file": m.source, "mission_digest": m.digest, "system": "hybrid",
-            "mode": "deploy", "robot": a.robot, "role": a.role, "trial": 0, "seed": None,
+            "mission": m.name,
+            "mission_file": m.source,
+            "mission_digest": m.digest,
+            "system": "hybrid",
+            "mode": "deploy",
+            "robot": a.robot,
+            "role": a.role,
+            "trial": 0,
+            "seed": None,
             "plan_digest": a.plan.digest().hex(),
             "flows": [
                 {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min}
                 for lab, f in zip(a.labels, m.spec.flows, strict=True)
             ],
             "robots": [{"id": r.id, "role": r.role} for r in m.spec.robots],
-            "task_robot": a.ids[task.robots[0]], "window": m.spec.simulation.window,
+            "task_robot": a.ids[task.robots[0]],
+            "window": m.spec.simulation.window,
             "packet_rate": m.spec.simulation.packet_rate,
-            "rate_hz": m.spec.controller.rate_hz, "point_offset": a.offset, "pose": a.pose_source.name,
+            "rate_hz": m.spec.controller.rate_hz,
+            "point_offset": a.offset,
+            "pose": a.pose_source.name,
             **extra,
         }

@@ -111,8 +111,14 @@ class BaseStation:
     is_base = True
 
     def __init__(
-        self, mission: Mission, plans: list[RobotPlan], radio: RadioLink, clock: Clock, index: int,
-        retry: float = 0.3, team_log: Path | None = None,
+        self,
+        mission: Mission,
+        plans: list[RobotPlan],
+        radio: RadioLink,
+        clock: Clock,
+        index: int,
+        retry: float = 0.3,
+        team_log: Path | None = None,
     ) -> None:
         self.mission, self.radio, self.clock, self.index, self.retry = mission, radio, clock, index, retry
         room = radio.max_payload - OVERHEAD
@@ -121,7 +127,9 @@ class BaseStation:
             if i == index:
                 continue
             plan = plans[i]
-            self.links[i] = RobotLink(i, rid, plan, plan_chunks(i, plan.encode(), plan.digest(), room), plan.digest())
+            self.links[i] = RobotLink(
+                i, rid, plan, plan_chunks(i, plan.encode(), plan.digest(), room), plan.digest()
+            )
         self.run_id = int(clock.now() * 1000) & 0xFFFFFFFF
         self.t0: float | None = None
         self.agent: Agent | None = None
@@ -156,7 +164,8 @@ class BaseStation:
             if now - began > timeout:
                 raise DispatchError(
                     [lk.id for lk in self.links.values() if lk.heard_at is None],
-                    [lk.id for lk in self.links.values() if lk.heard_at is not None and not lk.acked], timeout,
+                    [lk.id for lk in self.links.values() if lk.heard_at is not None and not lk.acked],
+                    timeout,
                 )
             self._frames(now)
             self._send_chunks(now)
@@ -220,17 +229,22 @@ class BaseStation:
         out = []
         for lk in self.links.values():
             s = lk.status
-            out.append({
-                "robot": lk.id, "state": self._state(lk),
-                "age": None if lk.status_at is None else now - lk.status_at,
-                "x": None if s is None else s.x, "y": None if s is None else s.y,
-                "waypoint": None if s is None else s.waypoint, "waypoints": len(lk.plan.times),
-                "margins": () if s is None else s.margins,
-                "heard": {} if s is None else {
-                    self.mission.ids[j]: h for j, h in enumerate(s.heard) if j != lk.index and h > 0
-                },
-                "rssi": None if s is None else s.rssi_dbm,
-            })
+            out.append(
+                {
+                    "robot": lk.id,
+                    "state": self._state(lk),
+                    "age": None if lk.status_at is None else now - lk.status_at,
+                    "x": None if s is None else s.x,
+                    "y": None if s is None else s.y,
+                    "waypoint": None if s is None else s.waypoint,
+                    "waypoints": len(lk.plan.times),
+                    "margins": () if s is None else s.margins,
+                    "heard": {}
+                    if s is None
+                    else {self.mission.ids[j]: h for j, h in enumerate(s.heard) if j != lk.index and h > 0},
+                    "rssi": None if s is None else s.rssi_dbm,
+                }
+            )
         return out
 
     def _state(self, lk: RobotLink) -> str:
@@ -243,11 +257,15 @@ class BaseStation:
     def summary(self) -> dict[str, Any]:
         """The dispatch and stop figures for the base's run.json."""
         return {
-            "dispatch_s": {lk.id: None if lk.dispatched_in is None else round(lk.dispatched_in, 4)
-                           for lk in self.links.values()},
+            "dispatch_s": {
+                lk.id: None if lk.dispatched_in is None else round(lk.dispatched_in, 4)
+                for lk in self.links.values()
+            },
             "chunks": {lk.id: len(lk.chunks) for lk in self.links.values()},
-            "stop_requested_at_clock": self.stop_requested_at, "stop_sent_at_clock": self.stop_sent_at,
-            "t0_clock": self.t0, "events": self.events,
+            "stop_requested_at_clock": self.stop_requested_at,
+            "stop_sent_at_clock": self.stop_sent_at,
+            "t0_clock": self.t0,
+            "events": self.events,
         }
 
     def close(self) -> None:
@@ -328,8 +346,17 @@ class BaseStation:
         if self._team_csv is None or self._team_file is None:
             return
         heard = " ".join(f"{self.mission.ids[j]}:{h:.2f}" for j, h in enumerate(s.heard) if j != lk.index)
-        self._team_csv.writerow([
-            round(s.t, 3), lk.id, STATE_NAMES.get(s.state, "?"), round(s.x, 4), round(s.y, 4), s.waypoint,
-            "" if s.rssi_dbm is None else s.rssi_dbm, " ".join(f"{m:.4f}" for m in s.margins), heard,
-        ])
+        self._team_csv.writerow(
+            [
+                round(s.t, 3),
+                lk.id,
+                STATE_NAMES.get(s.state, "?"),
+                round(s.x, 4),
+                round(s.y, 4),
+                s.waypoint,
+                "" if s.rssi_dbm is None else s.rssi_dbm,
+                " ".join(f"{m:.4f}" for m in s.margins),
+                heard,
+            ]
+        )
         self._team_file.flush()

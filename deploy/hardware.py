@@ -224,7 +224,8 @@ class TeamRun:
     def __init__(
         self, mission: Mission, plan: Plan, team: EmulatedTeam, clock: Clock, offset: float, key: bytes,
     ) -> None:
-        self.mission, self.plan, self.team, self.clock, self.offset, self.key = mission, plan, team, clock, offset, key
+        self.mission, self.plan, self.team, self.clock = mission, plan, team, clock
+        self.offset, self.key = offset, key
         self.members: dict[str, _Member] = {}
         self.stop_event = threading.Event()
 

@@ -93,11 +93,18 @@ class PlanReceiver:
 
     def _ack(self, base: int) -> None:
         self._ack_due = None
-        self.radio.send(PLAN_ACK, plan_ack(self.digest, self.count, set(self.pieces), self.plan is not None), base)
+        self.radio.send(
+            PLAN_ACK, plan_ack(self.digest, self.count, set(self.pieces), self.plan is not None), base
+        )
 
 
 def wait_for_start(
-    radio: RadioLink, index: int, clock: Clock, stop: threading.Event, waypoint: int = 0, poll: float = 0.02,
+    radio: RadioLink,
+    index: int,
+    clock: Clock,
+    stop: threading.Event,
+    waypoint: int = 0,
+    poll: float = 0.02,
 ) -> StartOrder | None:
     """Wait for this robot's plan and start (see the module docstring); None if stopped first.
 

@@ -81,7 +81,9 @@ class Rehearsal:
         # the world publishes every mobile robot's true pose over UDP, as a localiser would: a robot
         # restarted mid-mission must know where it is (odometry would begin again at its start)
         ports = {spec.id: free_udp_port() for spec in mission.spec.robots if not spec.is_static}
-        self.team = EmulatedTeam(mission, self.clock, opts.loss, opts.seed, udp_ports=ports, world_channel=True)
+        self.team = EmulatedTeam(
+            mission, self.clock, opts.loss, opts.seed, udp_ports=ports, world_channel=True
+        )
         self.base_id = base_robot(mission)
         self.robots = [r for r in mission.ids if r != self.base_id]
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -100,9 +102,25 @@ class Rehearsal:
         """Start (or restart) one robot's agent process; its output goes to DIR/ROBOT.out."""
         opts = self.team.options(robot)
         args = [
-            sys.executable, "-c", ENTRY, "deploy", self.mission_arg, "--robot", robot, "--radio", opts.radio_port,
-            "--key", str(self.key_path), "-o", str(self.out / robot), "--duration", f"{self.opts.duration:g}",
-            "--clock-scale", f"{self.opts.scale:g}", "--clock-origin", repr(self.clock.origin),
+            sys.executable,
+            "-c",
+            ENTRY,
+            "deploy",
+            self.mission_arg,
+            "--robot",
+            robot,
+            "--radio",
+            opts.radio_port,
+            "--key",
+            str(self.key_path),
+            "-o",
+            str(self.out / robot),
+            "--duration",
+            f"{self.opts.duration:g}",
+            "--clock-scale",
+            f"{self.opts.scale:g}",
+            "--clock-origin",
+            repr(self.clock.origin),
         ]
         if opts.motors_port is not None:
             args += ["--motors", opts.motors_port, "--pose", opts.pose]
@@ -145,9 +163,22 @@ class Rehearsal:
 
         try:
             self.base_result = run_base(
-                mission, self.base_id, hw, self.clock, Geometry().offset, self.out / self.base_id,
-                self.opts.duration, self.stop, self._times, self._formations, plan_meta, TrafficOptions(),
-                self.opts.dispatch_timeout, self.opts.lead, keep_base, keep_agent,
+                mission,
+                self.base_id,
+                hw,
+                self.clock,
+                Geometry().offset,
+                self.out / self.base_id,
+                self.opts.duration,
+                self.stop,
+                self._times,
+                self._formations,
+                plan_meta,
+                TrafficOptions(),
+                self.opts.dispatch_timeout,
+                self.opts.lead,
+                keep_base,
+                keep_agent,
             )
             return self.base_result
         finally:

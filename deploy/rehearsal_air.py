@@ -26,7 +26,11 @@ from commsnav.drivers.testbed.world import KinematicWorld
 
 
 def link_success(
-    channel: ChannelModel, positions: FloatArray, shadow: ShadowingField, fast_std: float, rng: np.random.Generator,
+    channel: ChannelModel,
+    positions: FloatArray,
+    shadow: ShadowingField,
+    fast_std: float,
+    rng: np.random.Generator,
 ) -> FloatArray:
     """(N, N) success probability of every link of a formation in the simulated world."""
     return true_success(channel, positions, shadow, fast_std, rng)
@@ -45,7 +49,13 @@ class WorldLinks:
     """
 
     def __init__(
-        self, mission: Mission, world: KinematicWorld, clock: Clock, offset: float, seed: int = 0, loss: float = 0.0,
+        self,
+        mission: Mission,
+        world: KinematicWorld,
+        clock: Clock,
+        offset: float,
+        seed: int = 0,
+        loss: float = 0.0,
     ) -> None:
         sim = mission.spec.simulation
         self.ids = list(mission.ids)
@@ -54,7 +64,9 @@ class WorldLinks:
         self.world, self.clock, self.offset, self.loss = world, clock, offset, loss
         self.channel = mission.channel()
         self.rng = np.random.default_rng(seed)
-        self.shadow = ShadowingField.create(len(self.ids), sim.shadowing_db, sim.correlation_distance, self.rng)
+        self.shadow = ShadowingField.create(
+            len(self.ids), sim.shadowing_db, sim.correlation_distance, self.rng
+        )
         self.fast = sim.fast_fading
         self.period = 1.0 / mission.spec.controller.rate_hz
         self._lock = threading.Lock()

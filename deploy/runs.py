@@ -51,8 +51,17 @@ def logged_waypoint(log_dir: Path) -> int:
 
 
 def run_robot(
-    mission: Mission, robot: str, hw: Hardware, clock: Clock, offset: float, out: Path, duration: float,
-    stop: threading.Event, plan: RobotPlan | None, meta: dict[str, Any], traffic: TrafficOptions,
+    mission: Mission,
+    robot: str,
+    hw: Hardware,
+    clock: Clock,
+    offset: float,
+    out: Path,
+    duration: float,
+    stop: threading.Event,
+    plan: RobotPlan | None,
+    meta: dict[str, Any],
+    traffic: TrafficOptions,
     on_agent: Any = None,
 ) -> RunResult:
     """Run one robot (see the module docstring); ``on_agent(agent)`` is called once it exists."""
@@ -66,11 +75,27 @@ def run_robot(
         if order is None:
             return RunResult("interrupted" if stop.is_set() else "stopped")
         plan, t0, resume = order.plan, order.t0, order.waypoint
-        extra = {"waited_for_base": True, "t0_clock": t0, "resumed_at_waypoint": resume,
-                 "ready_at_mission_t": round(clock.now() - t0, 4)}
+        extra = {
+            "waited_for_base": True,
+            "t0_clock": t0,
+            "resumed_at_waypoint": resume,
+            "ready_at_mission_t": round(clock.now() - t0, 4),
+        }
     duties = RobotDuties(hw.radio, index, clock, plan)
-    agent = Agent(mission, plan, robot, hw.radio, hw.base, hw.pose, clock, offset, out,
-                  {**meta, **extra}, traffic, duties)
+    agent = Agent(
+        mission,
+        plan,
+        robot,
+        hw.radio,
+        hw.base,
+        hw.pose,
+        clock,
+        offset,
+        out,
+        {**meta, **extra},
+        traffic,
+        duties,
+    )
     if on_agent is not None:
         on_agent(agent)
     if resume:
@@ -80,9 +105,22 @@ def run_robot(
 
 
 def run_base(
-    mission: Mission, robot: str, hw: Hardware, clock: Clock, offset: float, out: Path, duration: float,
-    stop: threading.Event, times: Any, formations: Any, meta: dict[str, Any], traffic: TrafficOptions,
-    dispatch_timeout: float, lead: float, on_base: Any = None, on_agent: Any = None,
+    mission: Mission,
+    robot: str,
+    hw: Hardware,
+    clock: Clock,
+    offset: float,
+    out: Path,
+    duration: float,
+    stop: threading.Event,
+    times: Any,
+    formations: Any,
+    meta: dict[str, Any],
+    traffic: TrafficOptions,
+    dispatch_timeout: float,
+    lead: float,
+    on_base: Any = None,
+    on_agent: Any = None,
 ) -> RunResult:
     """Dispatch, start and run the team from the access point (see the module docstring).
 
@@ -101,8 +139,20 @@ def run_base(
             base.send_stop_now()
             return RunResult("stopped", base=base)
         t0 = base.start(lead, base.stop_requested)
-        agent = Agent(mission, plans[index], robot, hw.radio, hw.base, hw.pose, clock, offset, out,
-                      {**meta, "base_station": True, "dispatch_s": round(seconds, 4)}, traffic, base)
+        agent = Agent(
+            mission,
+            plans[index],
+            robot,
+            hw.radio,
+            hw.base,
+            hw.pose,
+            clock,
+            offset,
+            out,
+            {**meta, "base_station": True, "dispatch_s": round(seconds, 4)},
+            traffic,
+            base,
+        )
         base.agent = agent
         if on_agent is not None:
             on_agent(agent)
@@ -113,7 +163,9 @@ def run_base(
         base.close()
 
 
-def _run(agent: Agent, duration: float, stop: threading.Event, t0: float | None, base: BaseStation | None) -> RunResult:
+def _run(
+    agent: Agent, duration: float, stop: threading.Event, t0: float | None, base: BaseStation | None
+) -> RunResult:
     status, error = "failed", None
     try:
         status = agent.run(duration, stop, t0)

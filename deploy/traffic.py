@@ -36,8 +36,21 @@ from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, SlidingRate, slots_betw
 from commsnav.deploy.wire import FLOW, FLOW_HEADER, FlowPacket, WireError, test_pattern
 from commsnav.drivers.radio import ControlFrame, RadioLink
 
-FLOW_COLUMNS = ("t", "robot", "flow", "slots", "generated", "forwarded", "received", "queued", "dropped",
-                "tx_failed", "max_hops", "rate", "estimate")
+FLOW_COLUMNS = (
+    "t",
+    "robot",
+    "flow",
+    "slots",
+    "generated",
+    "forwarded",
+    "received",
+    "queued",
+    "dropped",
+    "tx_failed",
+    "max_hops",
+    "rate",
+    "estimate",
+)
 
 
 @dataclass
@@ -68,9 +81,16 @@ class FlowTraffic:
     """
 
     def __init__(
-        self, index: int, flows: list[tuple[int, int]], packet_rate: float, window: float,
-        radio: RadioLink, rng: np.random.Generator, packet_size: int | None = None,
-        udp_in: dict[int, int] | None = None, udp_out: dict[int, int] | None = None,
+        self,
+        index: int,
+        flows: list[tuple[int, int]],
+        packet_rate: float,
+        window: float,
+        radio: RadioLink,
+        rng: np.random.Generator,
+        packet_size: int | None = None,
+        udp_in: dict[int, int] | None = None,
+        udp_out: dict[int, int] | None = None,
         queue_cap: int = DEFAULT_QUEUE_CAP,
     ) -> None:
         self.index, self.flows, self.packet_rate, self.radio, self.rng = index, flows, packet_rate, radio, rng
@@ -172,20 +192,39 @@ class FlowTraffic:
         rate = self.rate()
         for f, c in enumerate(self.counters):
             dest = self.flows[f][1] == self.index
-            out.append([
-                round(t, 4), robot, labels[f], self.slots, c.generated, c.forwarded, c.received,
-                len(self.queues[f]) + self._in_flight[f], c.dropped, c.tx_failed, c.max_hops,
-                round(float(rate[f]), 5) if dest else "nan",
-                round(float(estimate[f]), 5) if dest else "nan",
-            ])
+            out.append(
+                [
+                    round(t, 4),
+                    robot,
+                    labels[f],
+                    self.slots,
+                    c.generated,
+                    c.forwarded,
+                    c.received,
+                    len(self.queues[f]) + self._in_flight[f],
+                    c.dropped,
+                    c.tx_failed,
+                    c.max_hops,
+                    round(float(rate[f]), 5) if dest else "nan",
+                    round(float(estimate[f]), 5) if dest else "nan",
+                ]
+            )
         return out
 
     def summary(self) -> list[dict[str, Any]]:
         """Per-flow counters for run.json."""
         return [
-            {"generated": c.generated, "forwarded": c.forwarded, "received": c.received, "dropped": c.dropped,
-             "tx_failed": c.tx_failed, "duplicates": c.duplicates, "max_hops": c.max_hops,
-             "hops": {str(h): v for h, v in sorted(c.hops.items())}, "slots": self.slots}
+            {
+                "generated": c.generated,
+                "forwarded": c.forwarded,
+                "received": c.received,
+                "dropped": c.dropped,
+                "tx_failed": c.tx_failed,
+                "duplicates": c.duplicates,
+                "max_hops": c.max_hops,
+                "hops": {str(h): v for h, v in sorted(c.hops.items())},
+                "slots": self.slots,
+            }
             for c in self.counters
         ]
 

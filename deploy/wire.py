@@ -60,8 +60,11 @@ class RobotPlan:
     def encode(self) -> bytes:
         """u16 W, then W float64 times, then W x 2 float64 positions."""
         w = int(self.times.shape[0])
-        return struct.pack("<H", w) + np.asarray(self.times, "<f8").tobytes() + np.asarray(
-            self.waypoints, "<f8").reshape(w, 2).tobytes()
+        return (
+            struct.pack("<H", w)
+            + np.asarray(self.times, "<f8").tobytes()
+            + np.asarray(self.waypoints, "<f8").reshape(w, 2).tobytes()
+        )
 
     @classmethod
     def decode(cls, data: bytes) -> RobotPlan:
@@ -193,8 +196,9 @@ class Status:
     def encode(self) -> bytes:
         """Header, then K float32 margins and N heard ratios as bytes 0..255."""
         rssi = 127 if self.rssi_dbm is None else max(-128, min(126, int(self.rssi_dbm)))
-        head = _STATUS.pack(self.origin, self.oseq & 0xFFFF, self.t, self.x, self.y, self.waypoint,
-                            self.state, rssi)
+        head = _STATUS.pack(
+            self.origin, self.oseq & 0xFFFF, self.t, self.x, self.y, self.waypoint, self.state, rssi
+        )
         heard = bytes(int(round(255 * min(1.0, max(0.0, h)))) for h in self.heard)
         return head + struct.pack(f"<B{len(self.margins)}f", len(self.margins), *self.margins) + heard
 

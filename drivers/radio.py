@@ -87,8 +87,9 @@ class RadioLink(Protocol):
         """Send a message to every neighbour; returns the number of radio payloads."""
         ...
 
-    def send(self, kind: int, body: bytes, dest: int | None = None,
-             on_status: StatusCallback | None = None) -> bool:
+    def send(
+        self, kind: int, body: bytes, dest: int | None = None, on_status: StatusCallback | None = None
+    ) -> bool:
         """Send one frame, broadcast (``dest`` None) or to a robot; False if its address is unknown."""
         ...
 
@@ -170,15 +171,26 @@ class XBeeRadio:
     """
 
     def __init__(
-        self, port: str, index: int, n: int, k: int, team: int, key: bytes, baud: int = DEFAULT_BAUD,
-        timeout: float = 1.0, max_payload: int = DEFAULT_MAX_PAYLOAD,
-        clock: Callable[[], float] = time.monotonic, first_seq: int | None = None,
+        self,
+        port: str,
+        index: int,
+        n: int,
+        k: int,
+        team: int,
+        key: bytes,
+        baud: int = DEFAULT_BAUD,
+        timeout: float = 1.0,
+        max_payload: int = DEFAULT_MAX_PAYLOAD,
+        clock: Callable[[], float] = time.monotonic,
+        first_seq: int | None = None,
     ) -> None:
         self.port, self.index, self.n, self.k, self.team = port, index, n, k, team
         self.baud, self.timeout, self.max_payload, self._clock = baud, timeout, max_payload, clock
         self.protocol: XBeeProtocol | None = None
         self.opener = FrameOpener(key, team)
-        self.sealer = FrameSealer(key, team, index, int(time.time() * 1000) if first_seq is None else first_seq)
+        self.sealer = FrameSealer(
+            key, team, index, int(time.time() * 1000) if first_seq is None else first_seq
+        )
         self.reassembler = Reassembler(team)
         self.reception = ReceptionStats(n)
         self.sent = 0
@@ -205,7 +217,8 @@ class XBeeRadio:
         values = probe(self.port, self.baud, self.timeout)
         self.protocol = protocol_of(values)
         cls: type[XBeeDevice] = {
-            XBeeProtocol.DIGI_MESH: DigiMeshDevice, XBeeProtocol.RAW_802_15_4: Raw802Device,
+            XBeeProtocol.DIGI_MESH: DigiMeshDevice,
+            XBeeProtocol.RAW_802_15_4: Raw802Device,
         }.get(self.protocol, XBeeDevice)
         device = cls(self.port, self.baud, _sync_ops_timeout=self.timeout)
         try:
@@ -255,8 +268,9 @@ class XBeeRadio:
         self.sent += 1
         return len(chunks)
 
-    def send(self, kind: int, body: bytes, dest: int | None = None,
-             on_status: StatusCallback | None = None) -> bool:
+    def send(
+        self, kind: int, body: bytes, dest: int | None = None, on_status: StatusCallback | None = None
+    ) -> bool:
         """Seal and send one frame: broadcast when ``dest`` is None, else unicast to robot ``dest``.
 
         A unicast is acknowledged by the receiving XBee (with the radio's own retries);
@@ -355,13 +369,22 @@ class XBeeRadio:
         r = self.reassembler.stats
         a = self.opener.counters
         return {
-            "sent": self.sent, "frames_sent": sum(self.frames_sent.values()),
+            "sent": self.sent,
+            "frames_sent": sum(self.frames_sent.values()),
             "payloads_received": a.accepted + a.malformed + a.bad_tag + a.replayed,
-            "authenticated": a.accepted, "bad_tag": a.bad_tag, "replayed": a.replayed,
-            "malformed": a.malformed, "chunks": r.chunks, "delivered": r.delivered,
-            "rejected": r.rejected, "duplicates": r.duplicates, "stale": r.stale,
-            "decode_errors": self.decode_errors, "impostors": self.impostors,
-            "unicast": dict(self.unicast), "frames_by_kind": {str(k): v for k, v in sorted(self.frames_sent.items())},
+            "authenticated": a.accepted,
+            "bad_tag": a.bad_tag,
+            "replayed": a.replayed,
+            "malformed": a.malformed,
+            "chunks": r.chunks,
+            "delivered": r.delivered,
+            "rejected": r.rejected,
+            "duplicates": r.duplicates,
+            "stale": r.stale,
+            "decode_errors": self.decode_errors,
+            "impostors": self.impostors,
+            "unicast": dict(self.unicast),
+            "frames_by_kind": {str(k): v for k, v in sorted(self.frames_sent.items())},
         }
 
     def close(self) -> None:

@@ -134,8 +134,12 @@ class AuthCounters:
 
     def as_dict(self) -> dict[str, int]:
         """The counters as a plain dict."""
-        return {"accepted": self.accepted, "malformed": self.malformed, "bad_tag": self.bad_tag,
-                "replayed": self.replayed}
+        return {
+            "accepted": self.accepted,
+            "malformed": self.malformed,
+            "bad_tag": self.bad_tag,
+            "replayed": self.replayed,
+        }
 
 
 class FrameOpener:

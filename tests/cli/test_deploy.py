@@ -34,12 +34,14 @@ def key_file(tmp_path_factory):
 
 def test_dry_run_rehearses_the_whole_team_and_logs(run_cli, plan_file, tmp_path):
     out = tmp_path / "run"
-    res = run_cli("deploy", "lab-tee", "--plan", plan_file, "--dry-run", "--duration", "3", "--time-scale", "2",
+    res = run_cli("deploy", "lab-tee", "--plan", plan_file, "--dry-run", "--duration", "3",
+                  "--time-scale", "2",
                   "--loss", "0.05", "-o", out)
     assert res.code == 0, res.err
     assert "ap: finished" in res.out and "plan dispatch: relay" in res.out
     for rid in ("ap", "relay", "scout"):
-        assert {"log.csv", "routes.csv", "run.json", "radio.csv", "flows.csv"} <= {p.name for p in (out / rid).iterdir()}
+        names = {p.name for p in (out / rid).iterdir()}
+        assert {"log.csv", "routes.csv", "run.json", "radio.csv", "flows.csv"} <= names
         meta = json.loads((out / rid / "run.json").read_text())
         assert meta["status"] == "finished" and meta["robot"] == rid and meta["dry_run"] is True
     assert (out / "ap" / "team.csv").exists() and oct((out / "mission.key").stat().st_mode & 0o777) == "0o600"
@@ -107,7 +109,8 @@ def test_radio_answers_but_motors_are_missing(run_cli, plan_file, key_file, tmp_
 def test_static_access_point_runs_without_motors(run_cli, plan_file, key_file, tmp_path):
     xbee = EmulatedXBee(Air(), 0x0013A200000000AB, "ap").start()
     try:
-        res = run_cli("deploy", "lab-tee", "--robot", "ap", "--plan", plan_file, "--radio", xbee.port, "--key", key_file,
+        res = run_cli("deploy", "lab-tee", "--robot", "ap", "--plan", plan_file, "--radio", xbee.port,
+                      "--key", key_file,
                       "--duration", "0.5", "-o", tmp_path / "ap")
     finally:
         xbee.stop()
@@ -123,7 +126,8 @@ def test_ctrl_c_stops_and_keeps_the_log(plan_file, key_file, tmp_path):
     try:
         proc = subprocess.Popen(
             [sys.executable, "-m", "commsnav.cli.app", "deploy", "lab-tee", "--robot", "ap", "--plan",
-             str(plan_file), "--radio", xbee.port, "--key", str(key_file), "--duration", "600", "-o", str(out)],
+             str(plan_file), "--radio", xbee.port, "--key", str(key_file), "--duration", "600",
+             "-o", str(out)],
             cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"}, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True,
         )

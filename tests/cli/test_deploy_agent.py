@@ -44,7 +44,8 @@ def test_stale_pose_holds_the_robot_and_the_loop_keeps_talking(lab_tee, tmp_path
     sender.start()
     hw = open_hardware(mission, "relay", replace(team.options("relay"), pose=f"udp:{port}"), clock, bytes(32))
     try:
-        agent = Agent(mission, plan_of(plan, 1), "relay", hw.radio, hw.base, hw.pose, clock, Geometry().offset,
+        agent = Agent(mission, plan_of(plan, 1), "relay", hw.radio, hw.base, hw.pose, clock,
+                      Geometry().offset,
                       tmp_path / "relay")
         status = agent.run(1.6)
         agent.finish(status)

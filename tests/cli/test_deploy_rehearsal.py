@@ -115,7 +115,9 @@ def test_plan_dispatched_acknowledged_and_team_started_together(clean_run, short
     t0 = base["deploy"]["base"]["t0_clock"]
     for rid in ("relay", "scout"):
         m = meta(out, rid)
-        assert m["waited_for_base"] and m["plan_digest"] == reh.base_ref.links[mission.index(rid)].digest.hex()
+        assert (
+            m["waited_for_base"] and m["plan_digest"] == reh.base_ref.links[mission.index(rid)].digest.hex()
+        )
         assert abs(m["t0_clock"] - t0) < 0.05  # the START's mission time, on one shared clock
         assert -1.0 < m["ready_at_mission_t"] < 0.0  # plan and START held before mission time 0
     for rid in ("ap", "relay", "scout"):  # everyone's first round at mission time 0, on time
@@ -221,7 +223,7 @@ def test_a_killed_agent_rejoins_and_resumes_from_its_waypoint(faulty_run):
     mission, out, reh, _, killed_rows, _ = faulty_run
     log = rows(out / "relay" / "log.csv")
     assert log[: len(killed_rows)] == killed_rows  # nothing written before the kill was lost
-    after = log[len(killed_rows):]
+    after = log[len(killed_rows) :]
     assert after and float(after[0]["t"]) > float(killed_rows[-1]["t"]) + 0.5
     assert int(after[0]["waypoint"]) >= int(killed_rows[-1]["waypoint"])
     m = meta(out, "relay")

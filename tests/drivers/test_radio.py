@@ -86,7 +86,8 @@ def test_digi_xbee_opens_broadcasts_receives_and_reads_rssi(air, protocol, cls, 
 
 def test_radio_carries_chunked_messages_between_three_robots(air):
     _, ems = air(3)
-    radios = [XBeeRadio(e.port, i, n=8, k=3, team=0x4242, key=KEY, timeout=0.5).open() for i, e in enumerate(ems)]
+    radios = [XBeeRadio(e.port, i, n=8, k=3, team=0x4242, key=KEY, timeout=0.5).open()
+              for i, e in enumerate(ems)]
     try:
         assert all(r.protocol == XBeeProtocol.DIGI_MESH for r in radios)
         msg = NeighbourMessage(0, 3.25, np.array([1.5, -2.0]), np.array([0.5, 0.25, 0.0]),
