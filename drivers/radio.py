@@ -423,7 +423,7 @@ class XBeeRadio:
 
     def _on_receive(self, packet: Any, kind: ApiFrameType) -> None:
         rssi = -float(packet.rssi) if kind == ApiFrameType.RX_64 else None
-        verdict, frame = self.opener.open(bytes(packet.rf_data), self.index, self.sealer.seq)
+        verdict, frame = self.opener.check(bytes(packet.rf_data), self.index, self.sealer.seq)
         if verdict != "ok" or frame is None:
             return
         if frame.sender == self.index:

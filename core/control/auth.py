@@ -156,7 +156,7 @@ class FrameOpener:
         self.replay = ReplayWindow(window)
         self.counters = AuthCounters()
 
-    def open(self, payload: bytes, own: int | None = None, own_seq: int = 0) -> tuple[Verdict, Frame | None]:
+    def check(self, payload: bytes, own: int | None = None, own_seq: int = 0) -> tuple[Verdict, Frame | None]:
         """The verdict on a payload and, when ``ok``, its frame.
 
         Args:

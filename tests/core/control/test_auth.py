@@ -59,12 +59,12 @@ def test_opener_counts_forged_replayed_malformed_and_own_frames():
     sealer = FrameSealer(KEY, 5, sender=1, first_seq=1_000)
     opener = FrameOpener(KEY, 5)
     frames = [sealer.seal(2, b"x" * i) for i in range(5)]
-    assert [opener.open(f)[0] for f in frames] == ["ok"] * 5
-    assert opener.open(frames[2])[0] == "replayed"
-    assert opener.open(b"\x00" * 10)[0] == "malformed"
-    assert opener.open(frames[0][:-1] + bytes([frames[0][-1] ^ 1]))[0] == "bad_tag"
+    assert [opener.check(f)[0] for f in frames] == ["ok"] * 5
+    assert opener.check(frames[2])[0] == "replayed"
+    assert opener.check(b"\x00" * 10)[0] == "malformed"
+    assert opener.check(frames[0][:-1] + bytes([frames[0][-1] ^ 1]))[0] == "bad_tag"
     restarted = FrameSealer(KEY, 5, sender=1, first_seq=2_000)  # a later start: higher numbers
-    assert opener.open(restarted.seal(2, b""))[0] == "ok"
+    assert opener.check(restarted.seal(2, b""))[0] == "ok"
     own = FrameOpener(KEY, 5)
-    assert own.open(frames[4], own=1, own_seq=sealer.seq)[0] == "replayed"  # our own frame played back
+    assert own.check(frames[4], own=1, own_seq=sealer.seq)[0] == "replayed"  # our own frame played back
     assert opener.counters.as_dict() == {"accepted": 6, "malformed": 1, "bad_tag": 1, "replayed": 1}
