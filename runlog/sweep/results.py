@@ -170,7 +170,7 @@ def levels(values: list[Any]) -> list[Level]:
     keys = list(dict.fromkeys(_key(v) for v in values))
     numbers = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
     if len(numbers) != len(values):
-        return [Level(k, None, (k,)) for k in keys]
+        return [Level(_text(k), None, (k,)) for k in keys]
     distinct = sorted({float(v) for v in numbers})
     if len(distinct) <= MAX_LEVELS:
         return [Level(f"{x:g}", x, _given(numbers, [x])) for x in distinct]
@@ -214,6 +214,12 @@ def by_parameter(results: SweepResults, key: str) -> list[Group]:
 def _key(value: Any) -> str:
     """A parameter value as a grouping key (JSON text, so 0.5 and 0.50 are one value)."""
     return json.dumps(value, sort_keys=True)
+
+
+def _text(key: str) -> str:
+    """A grouping key for people: text as it is, anything else as JSON."""
+    value = json.loads(key)
+    return value if isinstance(value, str) else key
 
 
 def _given(numbers: list[Any], xs: list[float]) -> tuple[str, ...]:
