@@ -15,9 +15,10 @@ The binary encoding is :mod:`commsnav.core.control.codec`; :meth:`NeighbourMessa
 The centralized system's coordination travels as :class:`PositionReport` (a robot to the
 coordinator) and :class:`CoordinatorCommand` (the coordinator to a robot). Whatever carries
 them (the simulated medium, the XBee) takes an :class:`Outgoing` from the sender and hands the
-receiver a :class:`Received`, which adds the sender's sequence number: one counter per sender,
-+1 per message it sends, as the radio's chunk header carries it (a receiver can tell from the
-gaps how many of a sender's broadcasts it missed).
+receiver a :class:`~commsnav.core.control.received.ReceivedMessage`, which adds the sender's
+sequence number (one counter per sender, +1 per message it sends, as the radio's chunk header
+carries it: a receiver can tell from the gaps how many of a sender's broadcasts it missed),
+the received power and the time.
 """
 
 from __future__ import annotations
@@ -147,22 +148,5 @@ class Outgoing:
     """
 
     sender: int
-    destination: int | None
-    body: ControlBody
-
-
-@dataclass(frozen=True)
-class Received:
-    """A control message as a robot received it.
-
-    Attributes:
-        sender: index of the robot that sent it.
-        seq: the sender's u16 sequence number of this message.
-        destination: as sent (None: a broadcast).
-        body: what it says.
-    """
-
-    sender: int
-    seq: int
     destination: int | None
     body: ControlBody

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -29,12 +28,10 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
+from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.mission import Mission
 from commsnav.core.planner.goal import shortest_path
 from commsnav.core.planner.validity import motion_fractions
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 PATH_TOL = 0.02  # m; paths keep this much more clearance than the validity check needs
 

@@ -44,6 +44,7 @@ Python.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -57,7 +58,7 @@ from commsnav.core.sim.network import SHARE_TOL
 from commsnav.core.sim.truth import LinkState
 
 SCALAR_SENDERS = 4  # up to this many data senders in a slot are applied one by one
-Deliver = Callable[[int, bytes, bool, float], None]  # (receiver, frame payload, broadcast, time)
+Deliver = Callable[[int, bytes, float, float], None]  # (receiver, frame payload, received dBm, time)
 RateAtSinr = Callable[[FloatArray], FloatArray]
 
 
@@ -74,6 +75,7 @@ class MediumConfig:
         slot_time: seconds per slot.
         byte_time: seconds on the air per byte (8 / bitrate).
         frame_overhead: bytes on the air around a frame's payload.
+        noise_dbm: the channel's noise floor (received powers are reported in dBm).
     """
 
     carrier_sense: float | None
@@ -84,6 +86,7 @@ class MediumConfig:
     slot_time: float
     byte_time: float = 8.0 / 250_000.0
     frame_overhead: int = 23
+    noise_dbm: float = -70.0
 
     def airtime(self, payload_bytes: int) -> float:
         """A control frame's time on the air as a fraction of a slot (at most 1)."""
@@ -94,7 +97,7 @@ class MediumConfig:
         """The constants of a mission's medium section."""
         cs = None if spec.carrier_sense_dbm is None else 10.0 ** ((spec.carrier_sense_dbm - noise_dbm) / 10.0)
         return cls(cs, spec.vulnerable_time * packet_rate, spec.mac_retries, spec.control_queue,
-                   spec.max_age, 1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead)
+                   spec.max_age, 1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead, noise_dbm)
 
 
 @dataclass(frozen=True)
@@ -155,9 +158,9 @@ class SharedMedium:
             config: the medium's constants.
             rng: the only source of randomness.
             rate_at_sinr: the channel's mean rate at a linear SINR.
-            deliver: called with (receiver, payload, broadcast, time) for every control frame
-                that reaches a robot it is for (every decoder of a broadcast, the destination of
-                a unicast).
+            deliver: called with (receiver, payload, received power in dBm, time) for every
+                control frame that reaches a robot it is for (every decoder of a broadcast, the
+                destination of a unicast).
 
         Raises:
             ValueError: on bad sizes, indices or a flow whose source is its destination.
@@ -414,7 +417,7 @@ class SharedMedium:
             self._collisions += (lost & alive).sum(axis=0)
         if has_ctrl:
             self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
-            self._control(rows[is_ctrl], ok[is_ctrl], now)
+            self._control(rows[is_ctrl], ok[is_ctrl], now, links)
         else:
             self._data(rows, j, f, ok, out)
 
@@ -509,7 +512,7 @@ class SharedMedium:
         else:
             self._queue[j, f] += 1
 
-    def _control(self, senders: IntArray, ok: BoolArray, now: float) -> None:
+    def _control(self, senders: IntArray, ok: BoolArray, now: float, links: LinkState) -> None:
         if senders.size == 0:
             return
         self._control_slots[senders] += 1
@@ -518,7 +521,7 @@ class SharedMedium:
             if frame.destination == BROADCAST:
                 self.control.pop(i)
                 for rx in ok[r].nonzero()[0].tolist():
-                    self._deliver(rx, frame.payload, True, now)
+                    self._deliver(rx, frame.payload, self._dbm(links, i, rx), now)
                 continue
             hop = frame.receiver
             if not ok[r, hop]:
@@ -528,10 +531,14 @@ class SharedMedium:
                 continue
             self.control.pop(i)
             if hop == frame.destination:
-                self._deliver(hop, frame.payload, False, now)
+                self._deliver(hop, frame.payload, self._dbm(links, i, hop), now)
             else:
                 frame.hop, frame.attempts = frame.hop + 1, 0
                 self.control.push(hop, frame)
+
+    def _dbm(self, links: LinkState, sender: int, receiver: int) -> float:
+        """Received power of a frame, dBm (what the XBee reports as RSSI)."""
+        return self.config.noise_dbm + 10.0 * math.log10(max(float(links.snr[sender, receiver]), 1e-30))
 
     def record(self) -> dict[str, Any]:
         """The medium's constants for run.json."""

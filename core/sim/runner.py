@@ -19,7 +19,8 @@ from typing import Protocol
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
-from commsnav.core.control.messages import Outgoing, Received
+from commsnav.core.control.messages import Outgoing
+from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
 from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
@@ -60,7 +61,7 @@ class Team(Protocol):
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        inboxes: Sequence[Sequence[Received]],
+        inboxes: Sequence[Sequence[ReceivedMessage]],
     ) -> TeamOutput:
         """Run one round at time ``t``.
 

@@ -34,8 +34,8 @@ from commsnav.core.control.messages import (
     NeighbourMessage,
     Outgoing,
     PositionReport,
-    Received,
 )
+from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import routing_spec
 from commsnav.core.sim.runner import Team, TeamOutput
@@ -56,7 +56,7 @@ class LocalTeam:
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        inboxes: Sequence[Sequence[Received]],
+        inboxes: Sequence[Sequence[ReceivedMessage]],
     ) -> TeamOutput:
         """Run every alive robot's controller step on its inbox; each broadcasts its message."""
         n = len(self.configs)
@@ -70,7 +70,7 @@ class LocalTeam:
             if not alive[i]:
                 waypoint[i] = self.states[i].curator.index
                 continue
-            heard = [m.body for m in inboxes[i] if isinstance(m.body, NeighbourMessage)]
+            heard = [m.message for m in inboxes[i] if isinstance(m.message, NeighbourMessage)]
             self.states[i], velocity[i], msg = step(config, self.states[i], t, positions[i], heard)
             outbox.append(Outgoing(i, None, msg))
             alpha[i] = self.states[i].routing.alpha
@@ -102,7 +102,7 @@ class CentralizedTeam:
         t: float,
         positions: FloatArray,
         alive: BoolArray,
-        inboxes: Sequence[Sequence[Received]],
+        inboxes: Sequence[Sequence[ReceivedMessage]],
     ) -> TeamOutput:
         """The coordinator's round on what it was told, then every robot's step on its command."""
         n = len(self.states)
@@ -113,11 +113,11 @@ class CentralizedTeam:
             self.known = np.asarray(positions, dtype=np.float64).copy()
         else:
             for i in range(n):
-                commands[i] = [m.body for m in inboxes[i]
-                               if isinstance(m.body, CoordinatorCommand) and m.body.robot == i]
+                commands[i] = [m.message for m in inboxes[i]
+                               if isinstance(m.message, CoordinatorCommand) and m.message.robot == i]
             for m in inboxes[self.hub]:
-                if isinstance(m.body, PositionReport):
-                    self.known[m.body.robot] = m.body.position
+                if isinstance(m.message, PositionReport):
+                    self.known[m.message.robot] = m.message.position
             self.known[self.hub] = positions[self.hub]
         if self.ideal or alive[self.hub]:
             self.coordinator, issued = central.coordinator_step(

@@ -2,7 +2,8 @@
 
 The runner hands every round's control messages (:class:`~commsnav.core.control.messages.
 Outgoing`) to a :class:`Transport` and collects, at the next round, what each robot received
-(:class:`~commsnav.core.control.messages.Received`, with the sender's sequence number):
+(:class:`~commsnav.core.control.received.ReceivedMessage`: the message, the sender's sequence
+number, the received power of its last frame, the time it was complete):
 
 * :class:`MediumTransport` (the default): every message is encoded with the radio's codec
   (:mod:`commsnav.core.control.codec`), cut into frames of ``max_payload`` bytes, and carried
@@ -13,7 +14,8 @@ Outgoing`) to a :class:`Transport` and collects, at the next round, what each ro
 * :class:`IdealTransport` (``simulation.ideal_control: true``, and always with the ideal
   medium): the side channel of the old simulator, free of airtime. A broadcast of one round
   reaches robot j at the next round with the link's success probability without
-  interference (one draw per round); a unicast always arrives at the next round.
+  interference (one draw per round); a unicast always arrives at the next round. The time of
+  a message received there is reported as 0 (it arrives at the round).
 
 :func:`build_network` makes the data network (:class:`IdealMedium`: the old
 :class:`~.network.PacketNetwork`, or the shared medium) and the matching transport.
@@ -28,12 +30,14 @@ import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.control import codec
-from commsnav.core.control.messages import ControlBody, Outgoing, Received
+from commsnav.core.control.messages import ControlBody, Outgoing
+from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission import Mission
 from commsnav.core.sim.medium import MediumConfig, MediumCounters, SharedMedium
 from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork
 from commsnav.core.sim.truth import LinkState, TrueWorld
 
+Inboxes = list[list[ReceivedMessage]]  # per robot, what it received
 REASSEMBLY_WINDOW = 8  # sequence numbers a partial message may fall behind (the radio's default)
 
 
@@ -64,7 +68,7 @@ class Transport(Protocol):
         """Hand a round's messages to the radios."""
         ...
 
-    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> Inboxes:
         """What every robot received since the last call, per robot."""
         ...
 
@@ -108,35 +112,40 @@ class _Sequences:
 
 
 class IdealTransport:
-    """The free side channel (see the module docstring)."""
+    """The free side channel (see the module docstring).
 
-    def __init__(self, n: int, rng: np.random.Generator) -> None:
-        self.n = n
+    Args:
+        n: team size.
+        rng: draws the robots' first sequence numbers.
+        noise_dbm: the channel's noise floor, for the received power it reports.
+    """
+
+    def __init__(self, n: int, rng: np.random.Generator, noise_dbm: float = -70.0) -> None:
+        self.n, self.noise_dbm = n, noise_dbm
         self._seq = _Sequences(n, rng)
-        self._pending: list[Received] = []
+        self._pending: list[tuple[Outgoing, int]] = []
 
     def send(self, outbox: Sequence[Outgoing], now: float) -> None:
         """Keep the messages for the next round."""
-        for m in outbox:
-            self._pending.append(Received(m.sender, self._seq.take(m.sender), m.destination, m.body))
+        self._pending.extend((m, self._seq.take(m.sender)) for m in outbox)
 
-    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> Inboxes:
         """Deliver last round's messages: broadcasts with the link's success probability."""
-        inboxes: list[list[Received]] = [[] for _ in range(self.n)]
+        inboxes: list[list[ReceivedMessage]] = [[] for _ in range(self.n)]
         pending, self._pending = self._pending, []
         if not pending:
             return inboxes
         heard = rng.random((self.n, self.n)) < links.success
-        for msg in pending:
-            if not alive[msg.sender]:
+        with np.errstate(divide="ignore"):
+            rssi = self.noise_dbm + 10.0 * np.log10(links.snr)
+        for msg, seq in pending:
+            i = msg.sender
+            if not alive[i]:
                 continue
-            if msg.destination is not None:
-                if alive[msg.destination]:
-                    inboxes[msg.destination].append(msg)
-                continue
-            for j in np.flatnonzero(heard[msg.sender] & alive).tolist():
-                if j != msg.sender:
-                    inboxes[j].append(msg)
+            to = [msg.destination] if msg.destination is not None else heard[i].nonzero()[0].tolist()
+            for j in to:
+                if j != i and alive[j]:
+                    inboxes[j].append(ReceivedMessage(msg.body, seq, float(rssi[i, j]), 0.0))
         return inboxes
 
 
@@ -150,7 +159,7 @@ class MediumTransport:
         self.medium: SharedMedium | None = None
         self._seq = _Sequences(n, rng)
         self._reassemblers = [codec.Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
-        self._inboxes: list[list[Received]] = [[] for _ in range(n)]
+        self._inboxes: list[list[ReceivedMessage]] = [[] for _ in range(n)]
         self._decoded: dict[tuple[int, int], ControlBody | None] = {}
         self.undecodable = 0
 
@@ -171,7 +180,7 @@ class MediumTransport:
             release = now if delays is None else now + float(delays[m])
             self.medium.send_control(msg.sender, msg.destination, chunks, now, release)
 
-    def on_frame(self, receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
+    def on_frame(self, receiver: int, payload: bytes, rssi_dbm: float, now: float) -> None:
         """A frame reached a robot it is for (the medium's delivery callback).
 
         A one-frame message is complete on arrival (and a frame reaches a robot at most once
@@ -195,9 +204,9 @@ class MediumTransport:
         if decoded is None:
             self.undecodable += 1
             return
-        self._inboxes[receiver].append(Received(sender, seq, None if broadcast else receiver, decoded))
+        self._inboxes[receiver].append(ReceivedMessage(decoded, seq, rssi_dbm, now))
 
-    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> list[list[Received]]:
+    def collect(self, links: LinkState, alive: BoolArray, rng: np.random.Generator) -> Inboxes:
         """Messages completed since the last call."""
         inboxes, self._inboxes = self._inboxes, [[] for _ in range(self.n)]
         self._decoded.clear()
@@ -212,12 +221,13 @@ def build_network(mission: Mission, world: TrueWorld, rng: np.random.Generator) 
     n = len(mission.ids)
     spec = routing_spec(mission)
     flows = [(f.source, f.destination) for f in spec.flows]
+    noise = world.channel.noise_dbm
     if sim.medium.model == "ideal":
-        return IdealMedium(PacketNetwork(n, flows, DEFAULT_QUEUE_CAP, rng)), IdealTransport(n, rng)
+        return IdealMedium(PacketNetwork(n, flows, DEFAULT_QUEUE_CAP, rng)), IdealTransport(n, rng, noise)
     config = MediumConfig.from_spec(sim.medium, world.channel.noise_dbm, sim.packet_rate)
     if sim.control_is_ideal:
         free = SharedMedium(n, flows, DEFAULT_QUEUE_CAP, config, rng, world.channel.mean_at_sinr, _nowhere)
-        return free, IdealTransport(n, rng)
+        return free, IdealTransport(n, rng, noise)
     round_time = 1.0 / mission.spec.controller.rate_hz
     carrier = MediumTransport(n, len(flows), codec.team_tag(mission.digest), sim.medium.max_payload,
                               sim.medium.max_age, rng, round_time)
@@ -227,5 +237,5 @@ def build_network(mission: Mission, world: TrueWorld, rng: np.random.Generator) 
     return shared, carrier
 
 
-def _nowhere(receiver: int, payload: bytes, broadcast: bool, now: float) -> None:
+def _nowhere(receiver: int, payload: bytes, rssi_dbm: float, now: float) -> None:
     raise AssertionError("no control frame travels on the medium when control is ideal")

@@ -150,23 +150,24 @@ def test_conservation_under_any_alpha(scenario):
 def test_control_frames_go_before_data_and_broadcasts_reach_every_decoder():
     heard = []
     m = medium([[0, 0], [3, 0], [0, 3]], [(0, 1)], config(),
-               deliver=lambda rx, payload, broadcast, t: heard.append((rx, payload, broadcast)))
+               deliver=lambda rx, payload, dbm, t: heard.append((rx, payload, round(dbm))))
     m.send_control(0, None, [b"a", b"b"], 0.0)
     alpha = shares(3, 1, {(0, 1, 0): 1.0})
     m.advance(alpha, np.ones(3, bool), 2, 0.0)
     assert m.counters().control_slots[0] == 2 and m.counters().data_slots[0] == 0
-    assert sorted(heard) == [(1, b"a", True), (1, b"b", True), (2, b"a", True), (2, b"b", True)]
+    at_3m = round(dbm_at(3.0))
+    assert sorted(heard) == [(1, b"a", at_3m), (1, b"b", at_3m), (2, b"a", at_3m), (2, b"b", at_3m)]
 
 
 def test_unicast_control_is_forwarded_hop_by_hop_along_the_least_etx_route():
     heard = []
     x = [[0, 0], [9, 0], [18, 0], [27, 0]]  # 9 m hops: 27 m direct is hopeless
-    m = medium(x, [(3, 0)], config(), deliver=lambda rx, payload, b, t: heard.append((rx, t, b)))
+    m = medium(x, [(3, 0)], config(), deliver=lambda rx, payload, dbm, t: heard.append((rx, t, dbm)))
     assert route(next_hops(links(x).mean), 3, 0) == (2, 1, 0)
     m.send_control(3, 0, [b"report"], 0.0)
     for s in range(20):
         m.advance(np.zeros((4, 4, 1)), np.ones(4, bool), 1, s * SLOT)
-    assert [h[0] for h in heard] == [0] and not heard[0][2]
+    assert [h[0] for h in heard] == [0] and heard[0][2] == pytest.approx(dbm_at(9.0))  # last hop 9 m
     assert heard[0][1] >= 2 * SLOT  # at least three slots: three hops
     sent = m.counters().control_slots
     assert sent[0] == 0 and (sent[1:] >= 1).all()

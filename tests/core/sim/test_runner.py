@@ -61,7 +61,9 @@ def test_hybrid_reaches_the_goal_keeping_the_rate(old_corner):
     goal = np.array(mission.map.locations["goal"])
     # measured: goal at ~80 s, rate above a_min 98-99 % of the time, mean rate ~0.75
     assert out.task_done and out.time_to_goal < 150
-    assert np.linalg.norm(ticks[-1].positions[4] - goal) <= 0.5
+    # the goal is reached between rounds: the last round's position is up to one round's travel
+    # (0.5 m/s x 0.1 s) short of the tolerance
+    assert np.linalg.norm(ticks[-1].positions[4] - goal) <= 0.5 + 0.05
     (flow,) = out.flows
     assert flow.fraction_above > 0.85
     assert flow.mean_rate > 0.6

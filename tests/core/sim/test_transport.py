@@ -71,11 +71,13 @@ def test_broadcasts_arrive_decoded_once_with_consecutive_sequence_numbers():
     assert inboxes[0] == []
     for rx in (1, 2):
         got = inboxes[rx]
-        assert [g.body.t for g in got] == [s.t for s in sent]
+        assert [g.message.t for g in got] == [s.t for s in sent]
         seqs = [g.seq for g in got]
         assert [(b - a) & 0xFFFF for a, b in zip(seqs, seqs[1:], strict=False)] == [1, 1, 1, 1]
-        assert all(g.sender == 0 and g.destination is None for g in got)
-        np.testing.assert_array_equal(got[-1].body.alpha, sent[-1].alpha)
+        assert all(g.message.sender == 0 for g in got)
+        power = CH.l0_dbm - 10 * CH.path_loss_exponent * np.log10(3.0)  # 3 m, no walls
+        assert all(g.rssi_dbm == pytest.approx(power) for g in got)
+        np.testing.assert_array_equal(got[-1].message.alpha, sent[-1].alpha)
     again = t.collect(links([[0, 0], [3, 0], [0, 3]]), np.ones(3, bool), np.random.default_rng(0))
     assert again == [[], [], []]
 
@@ -89,8 +91,8 @@ def test_a_multi_hop_command_arrives_intact_at_its_robot_only():
     inboxes = t.collect(links(x), np.ones(3, bool), np.random.default_rng(0))
     assert inboxes[0] == [] and inboxes[1] == []
     (got,) = inboxes[2]
-    assert got.destination == 2 and got.sender == 0
-    assert got.body.waypoint == 7 and np.array_equal(got.body.target, [1.0, 2.0])
+    assert got.message.robot == 2 and got.t >= SLOT  # two hops: two slots
+    assert got.message.waypoint == 7 and np.array_equal(got.message.target, [1.0, 2.0])
     assert m.counters().control_slots[1] >= 1  # the relay forwarded it
 
 
@@ -107,5 +109,5 @@ def test_the_ideal_side_channel_is_free_and_keeps_the_old_rule():
         t.send([Outgoing(0, None, msg), Outgoing(1, 2, PositionReport(1, r, np.zeros(2)))], r)
         inbox = t.collect(state, np.ones(3, bool), rng)
         heard += len(inbox[1])
-        unicast += sum(isinstance(m.body, PositionReport) for m in inbox[2])
+        unicast += sum(isinstance(m.message, PositionReport) for m in inbox[2])
     assert heard / 2000 == pytest.approx(0.6, abs=0.03) and unicast == 2000
