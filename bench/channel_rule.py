@@ -28,7 +28,8 @@ from commsnav.core.mission.variants import with_channel
 from commsnav.core.planner import plan_mission
 from commsnav.core.planner.plan import Plan
 from commsnav.core.routing.solver import RoutingSolver
-from commsnav.core.sim.medium import MediumConfig, SharedMedium
+from commsnav.core.sim.medium import SharedMedium
+from commsnav.core.sim.radio import MediumConfig
 from commsnav.core.sim.truth import LinkState
 
 GRID = np.arange(-53.0, -22.0, 1.0)

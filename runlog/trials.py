@@ -17,7 +17,7 @@ from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
-from commsnav.core.sim.medium import MediumCounters
+from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.runner import Tick, run_to_end, simulate
 from commsnav.core.sim.systems import SystemName, make_team
 from commsnav.core.sim.truth import TrueWorld

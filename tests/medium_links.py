@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import strategies as st
 
 from commsnav.core.channel import FinkChannel, pair_distances
-from commsnav.core.sim.medium import MediumConfig
+from commsnav.core.sim.radio import MediumConfig
 from commsnav.core.sim.truth import LinkState
 
 CH = FinkChannel(l0_dbm=-43.0)
@@ -35,3 +36,19 @@ def dbm_at(distance):
 def config(cs_dbm=None, vulnerable=0.0, retries=3, queue=16):
     cs = None if cs_dbm is None else 10 ** ((cs_dbm - CH.noise_dbm) / 10)
     return MediumConfig(cs, vulnerable, retries, queue, 1.0, SLOT)
+
+
+@st.composite
+def network_scenarios(draw):
+    """A team, its flows, a seed, a queue capacity and calls of (slots, seed of that call)."""
+    n = draw(st.integers(2, 6))
+    k = draw(st.integers(1, 3))
+    flows = []
+    for _ in range(k):
+        s = draw(st.integers(0, n - 1))
+        d = draw(st.integers(0, n - 2))
+        flows.append((s, d if d < s else d + 1))
+    seed = draw(st.integers(0, 2**32 - 1))
+    cap = draw(st.integers(1, 5))
+    calls = draw(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 2**32 - 1)), min_size=1, max_size=20))
+    return n, flows, seed, cap, calls

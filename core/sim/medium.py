@@ -46,98 +46,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
-from commsnav.core.mission.world_spec import MediumSpec
 from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_hops, route
-from commsnav.core.sim.network import SHARE_TOL
+from commsnav.core.sim.network import SHARE_TOL, FlowLedger
+from commsnav.core.sim.radio import MediumConfig, MediumCounters, RateAtSinr, receptions
 from commsnav.core.sim.truth import LinkState
 
 SCALAR_SENDERS = 4  # up to this many data senders in a slot are applied one by one
 Deliver = Callable[[int, bytes, float, float], None]  # (receiver, frame payload, received dBm, time)
-RateAtSinr = Callable[[FloatArray], FloatArray]
 
 
-@dataclass(frozen=True)
-class MediumConfig:
-    """The medium's constants (from ``simulation.medium`` and the channel's noise floor).
-
-    Attributes:
-        carrier_sense: CCA threshold as a linear SNR (energy over the noise floor), or None.
-        vulnerable: the vulnerable time as a fraction of a slot.
-        mac_retries: unicast retries after a failed attempt.
-        control_queue: control frames a radio holds.
-        max_age: control frames older than this are discarded, s.
-        slot_time: seconds per slot.
-        byte_time: seconds on the air per byte (8 / bitrate).
-        frame_overhead: bytes on the air around a frame's payload.
-        noise_dbm: the channel's noise floor (received powers are reported in dBm).
-    """
-
-    carrier_sense: float | None
-    vulnerable: float
-    mac_retries: int
-    control_queue: int
-    max_age: float
-    slot_time: float
-    byte_time: float = 8.0 / 250_000.0
-    frame_overhead: int = 23
-    noise_dbm: float = -70.0
-
-    def airtime(self, payload_bytes: int) -> float:
-        """A control frame's time on the air as a fraction of a slot (at most 1)."""
-        return min(1.0, (self.frame_overhead + payload_bytes) * self.byte_time / self.slot_time)
-
-    @classmethod
-    def from_spec(cls, spec: MediumSpec, noise_dbm: float, packet_rate: float) -> MediumConfig:
-        """The constants of a mission's medium section."""
-        cs = None if spec.carrier_sense_dbm is None else 10.0 ** ((spec.carrier_sense_dbm - noise_dbm) / 10.0)
-        return cls(cs, spec.vulnerable_time * packet_rate, spec.mac_retries, spec.control_queue,
-                   spec.max_age, 1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead, noise_dbm)
-
-
-@dataclass(frozen=True)
-class MediumCounters:
-    """Per-robot counts since the start of the run (each (N,) int64).
-
-    Attributes:
-        data_slots: slots in which the robot sent a data packet.
-        control_slots: slots in which it sent a control frame (its control airtime).
-        deferred: slots in which it wanted to send but sensed the medium busy.
-        collisions: receptions it lost to other transmissions (its own included).
-        control_dropped: control frames it discarded (queue full, too old, retries, failure).
-    """
-
-    data_slots: IntArray
-    control_slots: IntArray
-    deferred: IntArray
-    collisions: IntArray
-    control_dropped: IntArray
-
-    NAMES = ("data_slots", "control_slots", "deferred", "collisions", "control_dropped")
-
-    @classmethod
-    def zeros(cls, n: int) -> MediumCounters:
-        """No counts (the ideal medium has none)."""
-        return cls(*(np.zeros(n, dtype=np.int64) for _ in cls.NAMES))
-
-    def per_robot(self, ids: Sequence[str]) -> dict[str, dict[str, int]]:
-        """``{robot id: {counter: value}}`` for run.json."""
-        return {rid: {name: int(getattr(self, name)[i]) for name in self.NAMES} for i, rid in enumerate(ids)}
-
-
-class SharedMedium:
-    """Queues, control frames and counters of the shared medium (see the module docstring).
-
-    Attributes:
-        n: number of radios.
-        flows: (source, destination) of every flow.
-        queue_cap: packets each relay queue holds, per (node, flow).
-    """
+class SharedMedium(FlowLedger):
+    """Queues, control frames and counters of the shared medium (see the module docstring)."""
 
     def __init__(
         self,
@@ -165,26 +89,20 @@ class SharedMedium:
         Raises:
             ValueError: on bad sizes, indices or a flow whose source is its destination.
         """
-        if n < 1 or queue_cap < 1 or len(flows) < 1:
-            raise ValueError(f"need n >= 1, queue_cap >= 1 and a flow, got {n}, {queue_cap}, {flows}")
-        for s, d in flows:
-            if not (0 <= s < n and 0 <= d < n) or s == d:
-                raise ValueError(f"bad flow {(s, d)} for {n} nodes")
-        self.n, self.queue_cap, self.config = n, int(queue_cap), config
-        self.flows: tuple[tuple[int, int], ...] = tuple((int(s), int(d)) for s, d in flows)
+        super().__init__(n, flows, queue_cap)
+        self.config = config
         k = len(self.flows)
         self._rng, self._rate, self._deliver = rng, rate_at_sinr, deliver
         self._sources = np.array([s for s, _ in self.flows])
         self._dests = np.array([d for _, d in self.flows])
         self._is_source = np.zeros((n, k), dtype=np.bool_)
         self._is_source[self._sources, np.arange(k)] = True
-        self._queue = np.zeros((n, k), dtype=np.int64)
+        self._queue: IntArray = np.zeros((n, k), dtype=np.int64)
         self._attempts = np.zeros((n, k), dtype=np.int64)
-        self._generated = np.zeros(k, dtype=np.int64)
-        self._delivered = np.zeros(k, dtype=np.int64)
-        self._dropped = np.zeros((n, k), dtype=np.int64)
-        self._lost = np.zeros((n, k), dtype=np.int64)
-        self._slots = 0
+        self._generated: IntArray = np.zeros(k, dtype=np.int64)
+        self._delivered: IntArray = np.zeros(k, dtype=np.int64)
+        self._dropped: IntArray = np.zeros((n, k), dtype=np.int64)
+        self._lost: IntArray = np.zeros((n, k), dtype=np.int64)
         self.control = ControlQueues(n, config.control_queue, config.max_age)
         self._data_slots, self._control_slots = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         self._deferred, self._collisions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
@@ -193,46 +111,9 @@ class SharedMedium:
         self._sensing = False
         self._ones = np.ones(n)
         self._nodes = np.arange(n)
-        self._masks: dict[int, BoolArray] = {}
         self._none = np.zeros(n, dtype=np.bool_)
         self._alpha: FloatArray | None = None
         self._cum = np.zeros((n, n * k))
-
-    # -- state -------------------------------------------------------------------------------
-    @property
-    def k(self) -> int:
-        """Number of flows."""
-        return len(self.flows)
-
-    @property
-    def slots(self) -> int:
-        """Slots simulated so far."""
-        return self._slots
-
-    @property
-    def queues(self) -> IntArray:
-        """(N, K) packets queued at every relay for every flow."""
-        return self._queue.copy()
-
-    @property
-    def generated(self) -> IntArray:
-        """(K,) packets that left their source successfully."""
-        return self._generated.copy()
-
-    @property
-    def delivered(self) -> IntArray:
-        """(K,) packets delivered to their destination so far."""
-        return self._delivered.copy()
-
-    @property
-    def dropped(self) -> IntArray:
-        """(N, K) packets dropped at each node: full queue, back at the source, retries exhausted."""
-        return self._dropped.copy()
-
-    @property
-    def lost(self) -> IntArray:
-        """(N, K) packets lost in the queue of a node that failed."""
-        return self._lost.copy()
 
     def counters(self) -> MediumCounters:
         """The per-robot counters so far."""
@@ -402,7 +283,7 @@ class SharedMedium:
         alone = u < links.success[rows]  # what each radio would decode were the sender alone
         ok = alone & alive  # a sender's own column is 0 in success
         if rows.size > 1:
-            ok &= self._interference(rows, start, end, snr[rows], u, links)
+            ok &= receptions(rows, start, end, snr[rows], u, links.fading, self._rate)
         target = j[rows]
         if has_ctrl:
             is_ctrl = ctrl[rows]
@@ -420,35 +301,6 @@ class SharedMedium:
             self._control(rows[is_ctrl], ok[is_ctrl], now, links)
         else:
             self._data(rows, j, f, ok, out)
-
-    def _interference(self, rows: IntArray, start: FloatArray, end: FloatArray, sig: FloatArray,
-                      u: FloatArray, links: LinkState) -> BoolArray:
-        """(m, N) which frames survive the others: half-duplex, capture, SINR."""
-        if rows.size == 2:  # the common case, written out
-            a, b = int(rows[0]), int(rows[1])
-            if not (start[a] < end[b] and start[b] < end[a]):
-                return np.ones(sig.shape, dtype=np.bool_)
-            p = self._rate(sig / (1.0 + sig[::-1])) + links.fading[rows]
-            ok = (u < p) & (sig > sig[::-1])  # the stronger is captured (equal ones: neither)
-            ok[0, b] = ok[1, a] = False  # both on the air: neither hears the other
-            return np.asarray(ok, dtype=np.bool_)
-        s0, e0 = start[rows], end[rows]
-        overlap = (s0[:, None] < e0[None, :]) & (s0[None, :] < e0[:, None]) & self._off_diagonal(rows.size)
-        if not overlap.any():
-            return np.ones(sig.shape, dtype=np.bool_)
-        listening = np.ones(sig.shape, dtype=np.bool_)
-        listening[:, rows] = ~overlap  # a radio on the air while a frame arrives misses it
-        others = overlap.astype(np.float64) @ sig  # SNR of the frames overlapping each one
-        # a receiver locks onto the strongest of the overlapping frames (equal ones: neither)
-        strongest = sig > np.where(overlap[:, :, None], sig[None, :, :], -1.0).max(axis=1)
-        p = self._rate(sig / (1.0 + others)) + links.fading[rows]
-        return np.asarray((u < p) & listening & strongest, dtype=np.bool_)
-
-    def _off_diagonal(self, m: int) -> BoolArray:
-        mask = self._masks.get(m)
-        if mask is None:
-            mask = self._masks[m] = ~np.eye(m, dtype=np.bool_)
-        return mask
 
     def _data(self, senders: IntArray, j: IntArray, f: IntArray, ok: BoolArray, out: IntArray) -> None:
         if senders.size == 0:

@@ -67,8 +67,11 @@ def slots_between(t0: float, t1: float, packet_rate: float) -> int:
     return max(0, math.floor(t1 * packet_rate + eps) - math.floor(t0 * packet_rate + eps))
 
 
-class PacketNetwork:
-    """Queues and counters of a slotted packet network (see the module docstring).
+class FlowLedger:
+    """The flows of a packet network and what became of their packets (shared by the networks).
+
+    Subclasses keep ``_queue`` (N, K), ``_generated`` (K,), ``_delivered`` (K,), ``_dropped``
+    and ``_lost`` (N, K) as lists or arrays of ints, and count ``_slots``.
 
     Attributes:
         n: number of nodes.
@@ -76,20 +79,15 @@ class PacketNetwork:
         queue_cap: capacity of each relay queue, packets per (node, flow).
     """
 
-    def __init__(
-        self,
-        n: int,
-        flows: Sequence[tuple[int, int]],
-        queue_cap: int,
-        rng: np.random.Generator,
-    ) -> None:
-        """Create an empty network.
+    _queue: list[list[int]] | IntArray
+    _generated: list[int] | IntArray
+    _delivered: list[int] | IntArray
+    _dropped: list[list[int]] | IntArray
+    _lost: list[list[int]] | IntArray
+    _slots: int
 
-        Args:
-            n: number of nodes.
-            flows: (source, destination) pair of every flow, node indices.
-            queue_cap: packets each relay queue holds, per (node, flow), >= 1.
-            rng: the only source of randomness.
+    def __init__(self, n: int, flows: Sequence[tuple[int, int]], queue_cap: int) -> None:
+        """Check and keep the team size, the flows and the queue capacity.
 
         Raises:
             ValueError: on bad sizes, indices or a flow whose source is its destination.
@@ -102,15 +100,6 @@ class PacketNetwork:
         self.n = n
         self.flows: tuple[tuple[int, int], ...] = tuple((int(s), int(d)) for s, d in flows)
         self.queue_cap = int(queue_cap)
-        self._rng = rng
-        k = len(self.flows)
-        self._sources = [s for s, _ in self.flows]
-        self._dests = [d for _, d in self.flows]
-        self._queue = [[0] * k for _ in range(n)]
-        self._generated = [0] * k
-        self._delivered = [0] * k
-        self._dropped = [[0] * k for _ in range(n)]
-        self._lost = [[0] * k for _ in range(n)]
         self._slots = 0
 
     @property
@@ -145,13 +134,46 @@ class PacketNetwork:
 
     @property
     def dropped(self) -> IntArray:
-        """(N, K) packets dropped at each node: full queue, or back at their own source."""
+        """(N, K) packets dropped at each node: full queue, back at the source, retries exhausted."""
         return np.array(self._dropped, dtype=np.int64)
 
     @property
     def lost(self) -> IntArray:
         """(N, K) packets lost in the queue of a node that failed."""
         return np.array(self._lost, dtype=np.int64)
+
+
+class PacketNetwork(FlowLedger):
+    """Queues and counters of a slotted packet network (see the module docstring)."""
+
+    def __init__(
+        self,
+        n: int,
+        flows: Sequence[tuple[int, int]],
+        queue_cap: int,
+        rng: np.random.Generator,
+    ) -> None:
+        """Create an empty network.
+
+        Args:
+            n: number of nodes.
+            flows: (source, destination) pair of every flow, node indices.
+            queue_cap: packets each relay queue holds, per (node, flow), >= 1.
+            rng: the only source of randomness.
+
+        Raises:
+            ValueError: on bad sizes, indices or a flow whose source is its destination.
+        """
+        super().__init__(n, flows, queue_cap)
+        self._rng = rng
+        k = len(self.flows)
+        self._sources = [s for s, _ in self.flows]
+        self._dests = [d for _, d in self.flows]
+        self._queue: list[list[int]] = [[0] * k for _ in range(n)]
+        self._generated: list[int] = [0] * k
+        self._delivered: list[int] = [0] * k
+        self._dropped: list[list[int]] = [[0] * k for _ in range(n)]
+        self._lost: list[list[int]] = [[0] * k for _ in range(n)]
 
     def advance(self, alpha: FloatArray, p: FloatArray, alive: BoolArray, slots: int) -> IntArray:
         """Simulate ``slots`` slots with fixed routing, channel and liveness.

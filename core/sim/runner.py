@@ -27,8 +27,8 @@ from commsnav.core.mission.task import resolve_task, start_progress, update_prog
 from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.core.sim.bodies import Localisation, make_bodies
 from commsnav.core.sim.events import EventState, resolve_events, update_events
-from commsnav.core.sim.medium import MediumCounters
 from commsnav.core.sim.network import SlidingRate, slots_between
+from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.transport import build_network
 from commsnav.core.sim.truth import TrueWorld
 from commsnav.core.sim.world import NO_CONTACT, World

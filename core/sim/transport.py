@@ -33,8 +33,9 @@ from commsnav.core.control import codec
 from commsnav.core.control.messages import ControlBody, Outgoing
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission import Mission
-from commsnav.core.sim.medium import MediumConfig, MediumCounters, SharedMedium
+from commsnav.core.sim.medium import SharedMedium
 from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork
+from commsnav.core.sim.radio import MediumConfig, MediumCounters
 from commsnav.core.sim.truth import LinkState, TrueWorld
 
 Inboxes = list[list[ReceivedMessage]]  # per robot, what it received

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from medium_links import CH, SLOT, config, dbm_at, links
+from medium_links import CH, SLOT, config, dbm_at, links, network_scenarios
 
 from commsnav.core.sim.medium import SharedMedium
 from commsnav.core.sim.mesh import BROADCAST, next_hops, route
@@ -102,27 +102,10 @@ def test_hidden_terminals_lose_packets_exposed_terminals_only_wait():
     np.testing.assert_allclose(got_exposed, [0.375, 0.375], atol=0.02)  # 0.5 - 0.5 * 0.5 / 2 each
 
 
-@st.composite
-def scenarios(draw):
-    n = draw(st.integers(2, 6))
-    k = draw(st.integers(1, 3))
-    flows = []
-    for _ in range(k):
-        s = draw(st.integers(0, n - 1))
-        d = draw(st.integers(0, n - 2))
-        flows.append((s, d if d < s else d + 1))
-    cs = draw(st.sampled_from([None, -44.0, -70.0, -90.0]))
-    retries = draw(st.integers(0, 3))
-    cap = draw(st.integers(1, 5))
-    seed = draw(st.integers(0, 2**32 - 1))
-    calls = draw(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 2**32 - 1)), min_size=1, max_size=20))
-    return n, flows, cs, retries, cap, seed, calls
-
-
 @settings(max_examples=60, deadline=None)
-@given(scenarios())
-def test_conservation_under_any_alpha(scenario):
-    n, flows, cs, retries, cap, seed, calls = scenario
+@given(network_scenarios(), st.sampled_from([None, -44.0, -70.0, -90.0]), st.integers(0, 3))
+def test_conservation_under_any_alpha(scenario, cs, retries):
+    n, flows, seed, cap, calls = scenario
     k = len(flows)
     r0 = np.random.default_rng(seed)
     x = r0.uniform(0, 25, size=(n, 2))

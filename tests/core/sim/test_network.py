@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
+from medium_links import network_scenarios
 
 from commsnav.core.sim.network import PacketNetwork, SlidingRate, slots_between
 
@@ -125,23 +125,8 @@ def test_bad_inputs_are_rejected():
     assert nw.advance(np.zeros((2, 2, 1)), p, ok, 0).tolist() == [0]
 
 
-@st.composite
-def scenarios(draw):
-    n = draw(st.integers(2, 6))
-    k = draw(st.integers(1, 3))
-    flows = []
-    for _ in range(k):
-        s = draw(st.integers(0, n - 1))
-        d = draw(st.integers(0, n - 2))
-        flows.append((s, d if d < s else d + 1))
-    seed = draw(st.integers(0, 2**32 - 1))
-    cap = draw(st.integers(1, 5))
-    calls = draw(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 2**32 - 1)), min_size=1, max_size=25))
-    return n, flows, seed, cap, calls
-
-
 @settings(max_examples=60, deadline=None)
-@given(scenarios())
+@given(network_scenarios())
 def test_conservation(scenario):
     n, flows, seed, cap, calls = scenario
     k = len(flows)
