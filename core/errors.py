@@ -54,10 +54,12 @@ class DataError(CommsnavError):
     Attributes:
         file: the file at fault.
         line: the line number (1-based), or 0 when not tied to a line.
+        detail: what is wrong.
     """
 
     def __init__(self, file: str | Path, line: int, detail: str) -> None:
         self.file = str(file)
         self.line = line
+        self.detail = detail
         where = f"{self.file}:{line}" if line else self.file
         super().__init__(f"{where}: {detail}")

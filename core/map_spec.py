@@ -2,47 +2,61 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Point = tuple[float, float]
-Shape = list[float] | list[Point]
+# Every number is finite and bounded (see docs/maps.md); lists are bounded so that building
+# the free space stays within seconds.
+COORDINATE_LIMIT = 1.0e5
+Coordinate = Annotated[float, Field(ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT)]
+Point = tuple[Coordinate, Coordinate]
+Shape = Annotated[list[Coordinate], Field(min_length=4, max_length=4)] | Annotated[
+    list[Point], Field(min_length=3, max_length=10_000)
+]
+LocationName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[^\x00-\x1f\x7f]+$")]
+Locations = Annotated[dict[LocationName, Point], Field(max_length=1000)]
+Text = Annotated[str, Field(max_length=2000)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class PolygonMapSpec(_Strict):
     """A map given as polygons: free regions, solid obstacles and thin walls."""
 
-    name: str = ""
-    note: str = Field(default="", description="Free text, e.g. how approximate the geometry is.")
+    name: Text = ""
+    note: Text = Field(default="", description="Free text, e.g. how approximate the geometry is.")
     free: list[Shape] = Field(
         min_length=1,
+        max_length=1000,
         description="Regions unioned into free space: [xmin, ymin, xmax, ymax] or [[x, y], ...].",
     )
-    obstacles: list[Shape] = Field(default_factory=list, description="Solid regions removed.")
-    walls: list[tuple[float, float, float, float]] = Field(
-        default_factory=list, description="Thin walls [x1, y1, x2, y2]: block motion, attenuate radio."
+    obstacles: list[Shape] = Field(
+        default_factory=list, max_length=5000, description="Solid regions removed."
     )
-    locations: dict[str, Point] = Field(default_factory=dict, description="Named points.")
+    walls: list[tuple[Coordinate, Coordinate, Coordinate, Coordinate]] = Field(
+        default_factory=list,
+        max_length=5000,
+        description="Thin walls [x1, y1, x2, y2]: block motion, attenuate radio.",
+    )
+    locations: Locations = Field(default_factory=dict, description="Named points.")
 
 
 class GridMapSpec(_Strict):
     """A ROS map_server occupancy grid YAML (plus optional name, note and locations)."""
 
-    image: str = Field(description="PGM or PNG file, relative to this YAML.")
-    resolution: float = Field(gt=0.0, description="Metres per pixel.")
-    origin: tuple[float, float, float] = Field(description="[x, y, yaw] of the lower-left pixel.")
+    image: str = Field(min_length=1, max_length=4096, description="PGM or PNG file, relative to this YAML.")
+    resolution: float = Field(ge=0.001, le=100.0, description="Metres per pixel.")
+    origin: tuple[Coordinate, Coordinate, float] = Field(description="[x, y, yaw] of the lower-left pixel.")
     negate: bool = False
     occupied_thresh: float = Field(default=0.65, gt=0.0, le=1.0)
     free_thresh: float = Field(default=0.196, ge=0.0, lt=1.0)
     mode: Literal["trinary", "scale"] = "trinary"
-    name: str = ""
-    note: str = ""
-    locations: dict[str, Point] = Field(default_factory=dict, description="Named points.")
+    name: Text = ""
+    note: Text = ""
+    locations: Locations = Field(default_factory=dict, description="Named points.")
 
     @model_validator(mode="after")
     def _thresholds(self) -> GridMapSpec:

@@ -26,6 +26,9 @@ from shapely.geometry.base import BaseGeometry
 from commsnav.core.arrays import FloatArray
 
 THIN_WALL_THICKNESS = 0.05  # metres removed from free space around a thin wall
+# A grid map is built from the runs of free cells of its rows; past this many runs the union
+# takes minutes (a noise image: 250 x 250 pixels is 16000 runs and 2 s, 800 x 800 is 3 minutes).
+MAX_FREE_RUNS = 20_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,9 +160,20 @@ def map_from_grid(
         free_thresh: threshold below which a cell is free.
         locations: named points.
         note: free text.
+
+    Raises:
+        ValueError: the free space has more than :data:`MAX_FREE_RUNS` runs of free cells.
     """
     free_cells = occupancy < free_thresh
     height = free_cells.shape[0]
+    padded = np.zeros((height, free_cells.shape[1] + 2), dtype=np.int8)
+    padded[:, 1:-1] = free_cells
+    runs = int(np.count_nonzero(np.diff(padded, axis=1) == 1))
+    if runs > MAX_FREE_RUNS:
+        raise ValueError(
+            f"the free space is too fragmented: {runs} runs of free cells along the rows, at most "
+            f"{MAX_FREE_RUNS} (is the image noise? clean or downsample it)"
+        )
     boxes: list[BaseGeometry] = []
     # Union the boxes of each row's runs of free cells in integer cell units (field notes 6).
     for row in range(height):

@@ -61,7 +61,7 @@ def test_core_prints_nothing_and_reads_files_only_in_the_loader():
         if re.search(r"^\s*print\(", text, re.M):
             offenders.append(f"{rel}: print")
         file_io = re.search(r"\bopen\(|\.read_text\(|\.read_bytes\(|\.write_", text)
-        if rel != "core/mission/loader.py" and file_io:
+        if rel not in ("core/mission/loader.py", "core/safeio.py") and file_io:
             offenders.append(f"{rel}: file I/O")
     assert not offenders, offenders
 

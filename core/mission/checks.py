@@ -8,6 +8,7 @@ import numpy as np
 
 from commsnav.core.errors import MissionError
 from commsnav.core.maps import Map
+from commsnav.core.metrics import flow_label
 from commsnav.core.mission.schema_errors import suggest
 from commsnav.core.mission.spec import MissionSpec, Point
 
@@ -16,7 +17,8 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
     """Raise MissionError for the first semantic problem of a mission.
 
     Checks: unique robot ids, at least one access point, flows between existing and distinct
-    robots, starts in free space and not overlapping, task robots exist and can move, goals
+    robots and no flow twice (nor two flows with the same log label), starts in free space
+    and not overlapping, task robots exist and can move, goals
     and locations exist and lie in free space, events name existing robots and places.
     """
     ids = [r.id for r in spec.robots]
@@ -34,11 +36,23 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
             known = ", ".join(ids)
             raise MissionError(path, key, f"unknown robot '{rid}'{suggest(rid, ids)} (robots: {known})")
 
+    labels: dict[str, int] = {}
     for k, flow in enumerate(spec.flows):
         robot(f"flows[{k}].source", flow.source)
         robot(f"flows[{k}].destination", flow.destination)
         if flow.source == flow.destination:
             raise MissionError(path, f"flows[{k}]", "source and destination must differ")
+        label = flow_label(flow.source, flow.destination)
+        if label in labels:
+            first = spec.flows[labels[label]]
+            same = (first.source, first.destination) == (flow.source, flow.destination)
+            raise MissionError(
+                path, f"flows[{k}]",
+                f"duplicate flow {flow.source} -> {flow.destination} (also flows[{labels[label]}])" if same
+                else f"flows {first.source} -> {first.destination} (flows[{labels[label]}]) and "
+                f"{flow.source} -> {flow.destination} share the log label '{label}': rename a robot",
+            )
+        labels[label] = k
 
     starts = np.array([r.start for r in spec.robots], dtype=np.float64)
     for i, r in enumerate(spec.robots):

@@ -22,12 +22,14 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from commsnav.core.errors import MissionError
+from commsnav.core import safeio
+from commsnav.core.errors import DataError, MissionError
 from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
 from commsnav.core.mission.checks import check_mission
 from commsnav.core.mission.model import Mission
 from commsnav.core.mission.schema_errors import describe_validation_error, suggest
 from commsnav.core.mission.spec import MissionSpec
+from commsnav.core.mission.strict_yaml import parse_yaml
 
 BUNDLED_MISSIONS = "commsnav.missions"
 
@@ -41,8 +43,8 @@ def bundled_missions() -> list[str]:
 def resolve_mission(name_or_path: str | Path) -> Path:
     """A mission path from a path or a bundled mission's name."""
     path = Path(name_or_path)
-    if path.is_file():
-        return path
+    if path.exists() or path.is_symlink() or path.parent != Path("."):
+        return path  # a path: read_regular says what is wrong with it
     stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
     if str(path) in (stem, stem + ".yaml") and stem in bundled_missions():
         return Path(str(resources.files(BUNDLED_MISSIONS).joinpath(stem + ".yaml")))
@@ -54,16 +56,24 @@ def resolve_mission(name_or_path: str | Path) -> Path:
     )
 
 
-def read_yaml(path: Path) -> dict[str, Any]:
-    """Read a YAML mapping with ``yaml.safe_load``."""
+def read_bytes(path: Path, kind: str, key: str = "") -> bytes:
+    """A regular file of at most ``safeio.LIMITS[kind]`` bytes, as a MissionError if not.
+
+    Raises:
+        MissionError: missing, not a regular file, unreadable or too large (at ``key``).
+    """
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise MissionError(path, "", "file not found") from None
-    except OSError as exc:
-        raise MissionError(path, "", f"cannot read: {exc.strerror}") from None
+        return safeio.read_regular(path, safeio.LIMITS[kind])
+    except DataError as exc:
+        raise MissionError(path, key, exc.detail) from None
+
+
+def read_yaml(path: Path, raw: bytes | None = None) -> dict[str, Any]:
+    """Read a YAML mapping (``yaml.safe_load`` plus refusals, see :mod:`.strict_yaml`)."""
+    if raw is None:
+        raw = read_bytes(path, "mission")
     try:
-        data = yaml.safe_load(raw.decode("utf-8"))
+        data = parse_yaml(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise MissionError(path, "", "not a text file (expected YAML)") from None
     except yaml.YAMLError as exc:
@@ -90,43 +100,55 @@ def validate(model: type[BaseModel], data: dict[str, Any], path: Path) -> Any:
 def load_mission(name_or_path: str | Path) -> Mission:
     """Load, validate and check a mission file and its map."""
     path = resolve_mission(name_or_path)
-    data = read_yaml(path)
+    raw = read_bytes(path, "mission")
+    data = read_yaml(path, raw)
     spec: MissionSpec = validate(MissionSpec, data, path)
     map_path = (path.parent / spec.map).resolve()
-    if not map_path.is_file():
-        raise MissionError(path, "map", f"map file not found: {map_path}")
-    the_map, map_bytes = load_map(map_path)
+    try:
+        map_raw = safeio.read_regular(map_path, safeio.LIMITS["map"], "map file not found")
+    except DataError as exc:
+        raise MissionError(path, "map", f"{map_path}: {exc.detail}") from None
+    the_map, map_bytes = load_map(map_path, map_raw)
     check_mission(spec, the_map, path)
-    digest = hashlib.sha256(path.read_bytes() + map_bytes).hexdigest()
+    digest = hashlib.sha256(raw + map_bytes).hexdigest()
     return Mission(spec=spec, map=the_map, source=str(path), digest=digest)
 
 
-def load_map(path: Path) -> tuple[Map, bytes]:
+def load_map(path: Path, raw: bytes | None = None) -> tuple[Map, bytes]:
     """Load a polygon map or a ROS map_server grid; return it and the bytes it came from."""
     from commsnav.core.map_spec import GridMapSpec, PolygonMapSpec
 
-    data = read_yaml(path)
-    raw = path.read_bytes()
+    if raw is None:
+        raw = read_bytes(path, "map")
+    data = read_yaml(path, raw)
     if "image" in data:
         grid: GridMapSpec = validate(GridMapSpec, data, path)
         image_path = (path.parent / grid.image).resolve()
         occupancy, image_bytes = _read_occupancy(image_path, grid.negate, path)
-        the_map = map_from_grid(
-            grid.name or path.stem,
-            occupancy,
-            grid.resolution,
-            (grid.origin[0], grid.origin[1]),
-            grid.free_thresh,
-            grid.locations,
-            grid.note,
-        )
+        try:
+            the_map = map_from_grid(
+                grid.name or path.stem,
+                occupancy,
+                grid.resolution,
+                (grid.origin[0], grid.origin[1]),
+                grid.free_thresh,
+                grid.locations,
+                grid.note,
+            )
+        except ValueError as exc:
+            raise MissionError(path, "image", str(exc)) from None
         raw += image_bytes
     else:
         poly: PolygonMapSpec = validate(PolygonMapSpec, data, path)
         free = [_shape(s, path, f"free[{i}]") for i, s in enumerate(poly.free)]
         obstacles = [_shape(s, path, f"obstacles[{i}]") for i, s in enumerate(poly.obstacles)]
         walls = np.array([list(w) for w in poly.walls], dtype=np.float64).reshape(-1, 4)
-        the_map = map_from_polygons(poly.name or path.stem, free, obstacles, walls, poly.locations, poly.note)
+        try:
+            the_map = map_from_polygons(
+                poly.name or path.stem, free, obstacles, walls, poly.locations, poly.note
+            )
+        except ValueError as exc:
+            raise MissionError(path, "", str(exc)) from None
     if the_map.free.is_empty:
         raise MissionError(path, "", "the map has no free space")
     for name, point in the_map.locations.items():
@@ -143,19 +165,11 @@ def _shape(spec: Any, path: Path, key: str) -> Any:
 
 
 def _read_occupancy(image_path: Path, negate: bool, yaml_path: Path) -> tuple[Any, bytes]:
-    from PIL import Image, UnidentifiedImageError
-
     try:
-        raw = image_path.read_bytes()
-    except FileNotFoundError:
-        raise MissionError(yaml_path, "image", f"image file not found: {image_path}") from None
-    try:
-        with Image.open(image_path) as img:
-            gray = np.asarray(img.convert("L"), dtype=np.float64)
-    except (UnidentifiedImageError, OSError, ValueError):
-        raise MissionError(
-            yaml_path, "image", f"{image_path.name} is not a readable image (expected PGM or PNG)"
-        ) from None
+        raw = safeio.read_regular(image_path, safeio.LIMITS["image"], "image file not found")
+        gray = safeio.grey_image(raw, image_path)
+    except DataError as exc:
+        raise MissionError(yaml_path, "image", f"{image_path}: {exc.detail}") from None
     # ROS map_server: p = (255 - v) / 255, or v / 255 when negate (field notes section 6).
     occupancy = gray / 255.0 if negate else (255.0 - gray) / 255.0
     return occupancy, raw

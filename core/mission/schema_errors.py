@@ -10,7 +10,15 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from commsnav.core.mission.spec import NAME_PATTERN, ROBOT_ID_PATTERN
+
 MAX_LISTED = 4
+# what a pattern of the schemas means, in words
+PATTERNS = {
+    ROBOT_ID_PATTERN: "a robot id: a letter or digit, then letters, digits, '_' or '-' (at most 32)",
+    NAME_PATTERN: "one line of text (no control characters such as newlines or tabs)",
+    r"^[^\x00-\x1f\x7f]+$": "one line of text (no control characters such as newlines or tabs)",
+}
 
 
 def suggest(word: str, choices: Iterable[str]) -> str:
@@ -70,6 +78,11 @@ def _walk(model: type[BaseModel], loc: tuple[Any, ...]) -> tuple[str, list[type[
     return "".join(parts), parents
 
 
+def _shown(given: Any) -> str:
+    shown = repr(given)
+    return shown[:57] + "..." if len(shown) > 60 else shown
+
+
 def _sentence(err: Any, parents: list[type[BaseModel]], key: str) -> str:
     kind = err["type"]
     given = err.get("input")
@@ -85,12 +98,13 @@ def _sentence(err: Any, parents: list[type[BaseModel]], key: str) -> str:
         return f"unknown {field} '{tag}'{suggest(tag, tags)} (expected one of: {', '.join(tags)})"
     if kind == "missing":
         return "required key is missing"
+    if kind == "string_pattern_mismatch":
+        pattern = str(err.get("ctx", {}).get("pattern", ""))
+        wanted = PATTERNS.get(pattern, f"text matching {pattern}")
+        return f"expected {wanted}, got {_shown(given)}"
     msg = str(err["msg"]).replace("Input should be", "expected").replace("Value error, ", "")
     if given is not None and not isinstance(given, dict | list):
-        shown = repr(given)
-        if len(shown) > 60:
-            shown = shown[:57] + "..."
-        return f"{msg}, got {shown}"
+        return f"{msg}, got {_shown(given)}"
     if isinstance(given, dict | list) and kind not in ("value_error", "assertion_error"):
         return f"{msg}, got a {'mapping' if isinstance(given, dict) else 'list'}"
     return msg

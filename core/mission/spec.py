@@ -12,18 +12,38 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Point = tuple[float, float]
+# Every number is finite (allow_inf_nan=False on every model) and has a documented range;
+# the ranges are in the JSON Schema (commsnav schema) and in docs/missions.md ("Ranges").
+COORDINATE_LIMIT = 1.0e5  # metres from the map origin
+Coordinate = Annotated[float, Field(ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT)]
+Point = tuple[Coordinate, Coordinate]
 Probability = Annotated[float, Field(gt=0.0, le=1.0)]
+# Robot ids become CSV values, column names (rate_SRC_DST) and directory names.
+ROBOT_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$"
+# Names and free text are shown on one line: no control characters (newlines, escapes).
+NAME_PATTERN = r"^[^\x00-\x1f\x7f]*$"
+MAX_ROBOTS = 32
+MAX_FLOWS = 32
+MAX_EVENTS = 100
+MAX_SIMULATED_SECONDS = 86400.0  # a day
+MAX_STEPS = 1.0e7  # motion steps of one trial (duration / dt)
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+RobotId = Annotated[
+    str,
+    Field(pattern=ROBOT_ID_PATTERN, description="A robot id: letters, digits, '_' and '-', at most 32."),
+]
 
 
 class RobotSpec(_Strict):
     """A robot of the team."""
 
-    id: str = Field(min_length=1, description="Unique name, used in flows, goals and logs.")
+    id: RobotId = Field(description="Unique name, used in flows, goals and logs: a letter or digit, "
+                        "then letters, digits, '_' or '-' (at most 32 characters).")
     role: Literal["access_point", "support", "sensing"] = Field(
         description="access_point: network sink; support: relay; sensing: has a task."
     )
@@ -43,8 +63,8 @@ class RobotSpec(_Strict):
 class FlowSpec(_Strict):
     """An end-to-end data rate the network must carry."""
 
-    source: str = Field(description="Robot id that produces the data.")
-    destination: str = Field(description="Robot id that consumes it.")
+    source: RobotId = Field(description="Robot id that produces the data.")
+    destination: RobotId = Field(description="Robot id that consumes it.")
     a_min: Probability = Field(description="Minimum normalised rate, in (0, 1].")
     confidence: float = Field(
         default=0.8,
@@ -57,24 +77,26 @@ class FlowSpec(_Strict):
 class GoalSpec(_Strict):
     """A sensing robot must reach a point."""
 
-    robot: str = Field(description="Robot id (a sensing robot).")
+    robot: RobotId = Field(description="Robot id (a sensing robot).")
     at: Point | str = Field(description="[x, y] in metres or a named map location.")
-    tolerance: float = Field(default=0.5, gt=0.0, description="Goal reached within this, m.")
+    tolerance: float = Field(default=0.5, gt=0.0, le=10.0, description="Goal reached within this, m.")
 
 
 class PatrolSpec(_Strict):
     """A sensing robot visits named locations in order, lap after lap."""
 
-    robot: str = Field(description="Robot id (a sensing robot).")
-    sequence: list[str] = Field(min_length=2, description="Named map locations, in order.")
-    laps: int = Field(default=1, ge=1, le=10000, description="How many times to repeat.")
-    tolerance: float = Field(default=0.5, gt=0.0, description="A location is visited within this, m.")
+    robot: RobotId = Field(description="Robot id (a sensing robot).")
+    sequence: list[str] = Field(min_length=2, max_length=100, description="Named map locations, in order.")
+    laps: int = Field(default=1, ge=1, le=1000, description="How many times to repeat.")
+    tolerance: float = Field(
+        default=0.5, gt=0.0, le=10.0, description="A location is visited within this, m."
+    )
 
 
 class TaskSpec(_Strict):
     """Either goals or a patrol."""
 
-    goals: list[GoalSpec] | None = Field(default=None, min_length=1)
+    goals: list[GoalSpec] | None = Field(default=None, min_length=1, max_length=MAX_ROBOTS)
     patrol: PatrolSpec | None = None
 
     @model_validator(mode="after")
@@ -88,19 +110,19 @@ class ChannelSpec(_Strict):
     """The channel model and its parameters (field notes section 1)."""
 
     model: Literal["fink", "polynomial"] = Field(default="fink")
-    l0_dbm: float = Field(default=-53.0, description="fink: received power at 1 m, dBm.")
+    l0_dbm: float = Field(default=-53.0, ge=-150.0, le=30.0, description="fink: received power at 1 m, dBm.")
     path_loss_exponent: float = Field(default=2.52, gt=0.0, le=8.0)
-    noise_dbm: float = Field(default=-70.0, description="fink: noise floor, dBm.")
-    sigma_f2: float = Field(default=40.0, ge=0.0, description="fink: fading variance, dB^2.")
+    noise_dbm: float = Field(default=-70.0, ge=-200.0, le=0.0, description="fink: noise floor, dBm.")
+    sigma_f2: float = Field(default=40.0, ge=0.0, le=400.0, description="fink: fading variance, dB^2.")
     variance: Literal["delta", "saturating"] = Field(
         default="delta", description="fink: delta method, or (a d / (b + d))^2."
     )
-    var_a: float = Field(default=0.2, ge=0.0)
-    var_b: float = Field(default=6.0, gt=0.0)
+    var_a: float = Field(default=0.2, ge=0.0, le=10.0)
+    var_b: float = Field(default=6.0, gt=0.0, le=1000.0)
     l: float = Field(  # noqa: E741 - the paper's name
-        default=3.0, gt=0.0, description="polynomial: rate 1 below this, m."
+        default=3.0, gt=0.0, le=1000.0, description="polynomial: rate 1 below this, m."
     )
-    u: float = Field(default=18.0, gt=0.0, description="polynomial: rate 0 beyond this, m.")
+    u: float = Field(default=18.0, gt=0.0, le=1000.0, description="polynomial: rate 0 beyond this, m.")
     var_max: float = Field(default=0.04, ge=0.0, le=0.25, description="polynomial: variance at R=0.5.")
     wall_loss_db: float = Field(default=0.0, ge=0.0, le=60.0, description="Loss per wall, dB.")
 
@@ -121,78 +143,99 @@ class PlannerSpec(_Strict):
     """The global planner (outer loop)."""
 
     algorithm: Literal["rrtconnect", "rrtstar"] = "rrtconnect"
-    time_limit: float = Field(default=20.0, gt=0.0, description="Seconds for the whole plan.")
+    time_limit: float = Field(default=20.0, gt=0.0, le=86400.0, description="Seconds for the whole plan.")
     margin: float = Field(default=0.05, ge=0.0, le=1.0, description="Required robust surplus s.")
-    resolution: float = Field(default=0.1, gt=0.0, description="Motion check step, m.")
-    clearance: float = Field(default=0.05, ge=0.0, description="Extra distance to walls, m.")
-    safe_distance: float = Field(default=0.6, gt=0.0, description="Minimum robot separation, m.")
-    waypoint_step: float = Field(default=1.0, gt=0.0, description="Max move between waypoints, m.")
-    simplify_time: float = Field(default=0.0, ge=0.0, description="Extra seconds to shorten paths.")
+    resolution: float = Field(default=0.1, ge=0.01, le=10.0, description="Motion check step, m.")
+    clearance: float = Field(default=0.05, ge=0.0, le=10.0, description="Extra distance to walls, m.")
+    safe_distance: float = Field(default=0.6, gt=0.0, le=10.0, description="Minimum robot separation, m.")
+    waypoint_step: float = Field(
+        default=1.0, ge=0.05, le=100.0, description="Max move between waypoints, m."
+    )
+    simplify_time: float = Field(
+        default=0.0, ge=0.0, le=3600.0, description="Extra seconds to shorten paths."
+    )
 
 
 class ControllerSpec(_Strict):
     """The distributed inner loop on each robot."""
 
-    rate_hz: float = Field(default=10.0, gt=0.0, description="Routing/message rounds per second.")
-    delta: float = Field(default=0.3, gt=0.0, description="Curator: waypoint reached within, m.")
-    kappa: float = Field(default=4.0, gt=0.0, description="Navigation function exponent.")
-    tolerance_e: float = Field(default=0.05, ge=0.0, description="e of eq. 7.")
-    gain: float = Field(default=1.0, gt=0.0, description="Navigation velocity gain.")
+    rate_hz: float = Field(
+        default=10.0, ge=0.1, le=100.0, description="Routing/message rounds per second."
+    )
+    delta: float = Field(default=0.3, gt=0.0, le=10.0, description="Curator: waypoint reached within, m.")
+    kappa: float = Field(default=4.0, gt=0.0, le=50.0, description="Navigation function exponent.")
+    tolerance_e: float = Field(default=0.05, ge=0.0, le=1.0, description="e of eq. 7.")
+    gain: float = Field(default=1.0, gt=0.0, le=100.0, description="Navigation velocity gain.")
 
 
 class TimeTrigger(_Strict):
     """Trigger at a simulated time."""
 
-    at_time: float = Field(ge=0.0)
+    at_time: float = Field(ge=0.0, le=1.0e6, description="Seconds.")
 
 
 class PointTrigger(_Strict):
     """Trigger when the robot comes within ``within`` of a point or location."""
 
     at_point: Point | str
-    within: float = Field(default=0.5, gt=0.0)
+    within: float = Field(default=0.5, gt=0.0, le=100.0, description="Metres.")
 
 
 class StallEvent(_Strict):
     """A robot's motors stop for a while (paper section 4.2)."""
 
     type: Literal["motor_stall"]
-    robot: str
+    robot: RobotId
     trigger: TimeTrigger | PointTrigger
-    duration: float = Field(gt=0.0, description="Seconds.")
+    duration: float = Field(gt=0.0, le=1.0e6, description="Seconds.")
 
 
 class FailureEvent(_Strict):
     """A robot stops for good: no motion, no radio."""
 
     type: Literal["failure"]
-    robot: str
+    robot: RobotId
     trigger: TimeTrigger | PointTrigger
 
 
 class SimulationSpec(_Strict):
     """The simulated world."""
 
-    dt: float = Field(default=0.05, gt=0.0, le=1.0, description="Motion step, s.")
-    duration: float = Field(default=300.0, gt=0.0, description="Simulated seconds at most.")
-    shadowing_db: float = Field(default=4.0, ge=0.0, description="Shadowing std, dB.")
-    correlation_distance: float = Field(default=2.0, gt=0.0, description="Shadowing decorrelation, m.")
-    fast_fading: float = Field(default=0.05, ge=0.0, description="Std of fast fading on p.")
-    packet_rate: float = Field(default=50.0, gt=0.0, description="Transmission slots per second.")
-    window: float = Field(default=2.0, gt=0.0, description="Delivered-rate window, s.")
-    events: list[Annotated[StallEvent | FailureEvent, Field(discriminator="type")]] = Field(
-        default_factory=list
+    dt: float = Field(default=0.05, ge=0.001, le=1.0, description="Motion step, s.")
+    duration: float = Field(
+        default=300.0, gt=0.0, le=MAX_SIMULATED_SECONDS, description="Simulated seconds at most."
     )
+    shadowing_db: float = Field(default=4.0, ge=0.0, le=30.0, description="Shadowing std, dB.")
+    correlation_distance: float = Field(
+        default=2.0, gt=0.0, le=1000.0, description="Shadowing decorrelation, m."
+    )
+    fast_fading: float = Field(default=0.05, ge=0.0, le=1.0, description="Std of fast fading on p.")
+    packet_rate: float = Field(
+        default=50.0, ge=1.0, le=1000.0, description="Transmission slots per second."
+    )
+    window: float = Field(default=2.0, gt=0.0, le=600.0, description="Delivered-rate window, s.")
+    events: list[Annotated[StallEvent | FailureEvent, Field(discriminator="type")]] = Field(
+        default_factory=list, max_length=MAX_EVENTS
+    )
+
+    @model_validator(mode="after")
+    def _steps(self) -> SimulationSpec:
+        if self.duration / self.dt > MAX_STEPS:
+            raise ValueError(
+                f"duration / dt is {self.duration / self.dt:.3g} motion steps, at most {MAX_STEPS:.0e}: "
+                "raise dt or shorten the duration"
+            )
+        return self
 
 
 class MissionSpec(_Strict):
     """A mission file."""
 
-    name: str = Field(min_length=1)
-    description: str = ""
-    map: str = Field(description="Map file, relative to the mission file.")
-    robots: list[RobotSpec] = Field(min_length=2)
-    flows: list[FlowSpec] = Field(min_length=1)
+    name: str = Field(min_length=1, max_length=100, pattern=NAME_PATTERN)
+    description: str = Field(default="", max_length=2000)
+    map: str = Field(min_length=1, max_length=4096, description="Map file, relative to the mission file.")
+    robots: list[RobotSpec] = Field(min_length=2, max_length=MAX_ROBOTS)
+    flows: list[FlowSpec] = Field(min_length=1, max_length=MAX_FLOWS)
     task: TaskSpec
     channel: ChannelSpec = Field(default_factory=ChannelSpec)
     routing: RoutingOptions = Field(default_factory=RoutingOptions)
