@@ -9,26 +9,27 @@ kept). See docs/deploy.md.
 
 from __future__ import annotations
 
-import signal
 import threading
 from datetime import datetime
 from pathlib import Path
-from types import FrameType
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, NoReturn
 
 import typer
 
-from commsnav.cli import common
+from commsnav.cli import common, interrupts
 from commsnav.cli.common import console, err_console
+from commsnav.core import safeio
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS
 from commsnav.core.planner.plan import Plan
 from commsnav.deploy.agent import Agent
 from commsnav.deploy.hardware import EmulatedTeam, HardwareOptions, TeamRun, open_hardware, parse_pose
 from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import MonotonicClock, ScaledClock
 from commsnav.runlog.plans import read_plan
+from commsnav.runlog.rundir import prepare_run_dir
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
@@ -46,6 +47,10 @@ def deploy(
     plan_file: Annotated[
         Path | None, typer.Option("--plan", help="The plan.json every robot of the team runs.")
     ] = None,
+    ignore_digest: Annotated[
+        bool, typer.Option("--ignore-digest", help="Accept a --plan made from other mission or map "
+                           "bytes if its robots, starts, flows, channel and task kind match.")
+    ] = False,
     radio: Annotated[str | None, typer.Option("--radio", help="XBee serial port, e.g. /dev/xbee0.")] = None,
     motors: Annotated[
         str | None, typer.Option("--motors", help="RoboClaw serial port (optional for a static robot).")
@@ -54,33 +59,44 @@ def deploy(
         str, typer.Option("--pose", help="odometry, or udp:PORT for 't x y theta' lines.")
     ] = "odometry",
     duration: Annotated[
-        float | None, typer.Option("--duration", min=0.1, help="Seconds to run (default: the mission's).")
+        float | None, typer.Option("--duration", min=0.1, max=MAX_SIMULATED_SECONDS,
+                                   callback=common.check_finite,
+                                   help="Seconds to run, at most a day (default: the mission's).")
     ] = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Log directory (default runs/deploy-...).")
     ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace the log that -o DIR holds already.")
+    ] = False,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="Emulated radios, motor controllers and teammates, in-process.")
     ] = False,
-    heading: Annotated[float, typer.Option("--heading", help="Initial heading for odometry, rad.")] = 0.0,
-    radio_baud: Annotated[int, typer.Option("--radio-baud", help="XBee baud rate (its BD).")] = 115200,
-    motors_baud: Annotated[int, typer.Option("--motors-baud", help="RoboClaw baud rate.")] = 38400,
+    heading: Annotated[float, typer.Option("--heading", min=-100.0, max=100.0, callback=common.check_finite,
+                                           help="Initial heading for odometry, rad.")] = 0.0,
+    radio_baud: Annotated[int, typer.Option("--radio-baud", min=1200, max=4_000_000,
+                                            help="XBee baud rate (its BD).")] = 115200,
+    motors_baud: Annotated[int, typer.Option("--motors-baud", min=1200, max=4_000_000,
+                                             help="RoboClaw baud rate.")] = 38400,
     wiring: Annotated[
         str, typer.Option("--wiring", help="Channels of the LEFT,RIGHT wheels, '-' reverses: m1,m2, -m2,m1.")
     ] = "m1,m2",
     loss: Annotated[
-        float, typer.Option("--loss", min=0.0, max=1.0, help="Dry run: chance an emulated delivery fails.")
+        float, typer.Option("--loss", min=0.0, max=1.0, callback=common.check_finite,
+                            help="Dry run: chance an emulated delivery fails.")
     ] = 0.0,
     time_scale: Annotated[
-        float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, help="Dry run: clock speed-up.")
+        float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, callback=common.check_finite,
+                            help="Dry run: clock speed-up.")
     ] = 1.0,
 ) -> None:
     """Run one robot's agent: pose -> radio inbox -> controller step -> broadcast -> motors.
 
     The controller is the one the simulator runs; the log (DIR/log.csv, routes.csv, run.json,
-    radio.csv) has the simulator's format with this robot's rows. Ctrl-C stops the motors and
-    keeps the log. --dry-run emulates the radios, the motor controllers and the teammates, so
-    deploy can be tried with no hardware.
+    radio.csv) has the simulator's format with this robot's rows. Ctrl-C or SIGTERM stops the
+    motors and keeps the log (exit 130 or 143). A DIR that holds a log already is refused
+    unless --overwrite. --dry-run emulates the radios, the motor controllers and the
+    teammates, so deploy can be tried with no hardware.
     """
     loaded = load_mission(mission)
     if robot not in loaded.ids:
@@ -96,10 +112,11 @@ def deploy(
         _bad("--loss and --time-scale apply to --dry-run only")
     if not dry_run and plan_file is None:
         _bad("a deploy needs --plan plan.json: every robot of the team must run the same plan")
-    plan = read_plan(plan_file, loaded) if plan_file is not None else _plan(loaded)
-    seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = output or Path("runs") / f"deploy-{loaded.name}-{robot}-{stamp}"
+    out = output or Path("runs") / safeio.safe_name(f"deploy-{loaded.name}-{robot}-{stamp}")
+    prepare_run_dir(out, overwrite)
+    plan = read_plan(plan_file, loaded, ignore_digest) if plan_file is not None else _plan(loaded)
+    seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     if dry_run:
         status, agent = _dry_run(loaded, plan, robot, out, seconds, pose, heading, wires, loss, time_scale)
     else:
@@ -109,7 +126,7 @@ def deploy(
     _summary(agent, status, out)
     if status == "interrupted":
         err_console.print(f"interrupted: motors stopped, log kept in {out}")
-        raise typer.Exit(common.EXIT_INTERRUPTED)
+        raise typer.Exit(interrupts.exit_code())
 
 
 def _real(
@@ -141,7 +158,7 @@ def _dry_run(
     try:
         mates = [r for r in mission.ids if r != robot]
         for mate in mates:
-            run.open(mate, out / "teammates" / mate)
+            run.open(mate, safeio.child(out / "teammates", mate))
         agent = run.open(robot, out)
         console.print(f"dry run: {robot} with emulated {', '.join(mates)} (loss {loss:g}); logging to {out}. "
                       "Ctrl-C stops.")
@@ -154,24 +171,17 @@ def _dry_run(
 
 
 def _loop(agent: Agent, seconds: float, stop: threading.Event | None = None) -> str:
-    """Run the agent with Ctrl-C ending the loop after the round in progress."""
+    """Run the agent; Ctrl-C or SIGTERM ends the loop after the round in progress.
+
+    The agent stops the motors on every way out of its loop (a second signal abandons the
+    round in progress, and still stops them); the log is closed with the run's status.
+    """
     stop = stop or threading.Event()
-    interrupts = 0
-
-    def on_sigint(signum: int, frame: FrameType | None) -> None:
-        nonlocal interrupts
-        interrupts += 1
-        stop.set()
-        if interrupts > 1:
-            raise KeyboardInterrupt
-
-    previous: Any = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGINT, on_sigint)
     status, error = "failed", None
     try:
-        status = agent.run(seconds, stop)
-        if interrupts:
+        with interrupts.stop_on_signal(stop):
+            status = agent.run(seconds, stop)
+        if interrupts.received():
             status = "interrupted"
         return status
     except KeyboardInterrupt:
@@ -182,8 +192,6 @@ def _loop(agent: Agent, seconds: float, stop: threading.Event | None = None) -> 
         agent.notice(agent.last_t, f"stopped: {exc}")
         raise
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
         stop.set()
         agent.finish(status, **({"error": error} if error else {}))
 

@@ -12,6 +12,7 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console
+from commsnav.core import safeio
 from commsnav.core.mission import Mission, MissionSpec
 from commsnav.core.mission.loader import load_mission
 
@@ -138,6 +139,7 @@ def show(
     """Draw a mission: map, locations, robots by role, the task and the start links."""
     from commsnav.cli import draw
 
+    safeio.check_target(output)
     loaded = load_mission(mission)
     fig, ax = draw.new_figure(loaded.map)
     draw.draw_map(ax, loaded.map)
@@ -173,5 +175,5 @@ def schema(
     if output is None:
         typer.echo(text)
     else:
-        output.write_text(text + "\n")
+        common.write_text(output, text + "\n")
         console.print(f"wrote {output}")

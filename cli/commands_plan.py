@@ -13,6 +13,7 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
+from commsnav.core import safeio
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission
 from commsnav.core.planner import Progress as PlanProgress
@@ -42,10 +43,12 @@ def plan(
     output: Annotated[Path, typer.Option("-o", "--output", help="Plan file to write.")] = Path(
         "plan.json"
     ),
-    seed: Annotated[int, typer.Option("--seed", help="Planner seed: same seed, same plan.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, max=common.SEED_MAX,
+                                      help="Planner seed: same seed, same plan.")] = 0,
     time_limit: Annotated[
         float | None,
-        typer.Option("--time-limit", min=0.01, help="Seconds for the whole plan "
+        typer.Option("--time-limit", min=0.01, callback=common.check_finite,
+                     help="Seconds for the whole plan "
                      "(default: the mission's planner.time_limit)."),
     ] = None,
     algorithm: Annotated[
@@ -65,13 +68,15 @@ def plan(
     docs/plan-format.md). Exits 2 on a bad mission, 3 when the start or goal cannot carry
     the flows (naming flow, robot and shortfall) or no plan is found in time.
     """
+    for target in (output, plot):
+        if target is not None:
+            safeio.check_target(target)  # before planning, not after
     loaded = load_mission(mission)
     if as_json:
         result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm)
     else:
         result = plan_with_progress(loaded, seed, time_limit, algorithm)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+    common.write_text(output, json.dumps(result.to_dict(), indent=1) + "\n")
     if plot is not None:
         from commsnav.cli.plot_plan import plot_plan
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -17,6 +15,7 @@ from commsnav.cli.report_figures import FigureFile, event_pairs_figure, rate_vs_
 from commsnav.cli.report_markdown import write_report
 from commsnav.cli.report_patrol import patrol_rate_map, patrol_rate_vs_distance
 from commsnav.cli.summary import print_summary, summarise
+from commsnav.core import safeio
 from commsnav.runlog.analysis import RunSet, event_pairs, load_runs, recomputed_meta
 
 
@@ -64,8 +63,8 @@ class ReportResult:
 
 
 def slug(text: str) -> str:
-    """A file-name-safe version of a label."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
+    """A file-name-safe version of a label (names from run.json never leave the directory)."""
+    return safeio.safe_name(text, "run")
 
 
 def summaries(runs: list[RunSet]) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, dict[str, Any]]]]:
@@ -98,7 +97,7 @@ def build_report(
         DataError: a run file is missing, truncated or garbled.
     """
     runs = load_runs(run_dirs)
-    output.mkdir(parents=True, exist_ok=True)
+    safeio.make_dirs(output)
     summary, per_run = summaries(runs)
     result = ReportResult(output, output / "report.md", runs, summary, per_run)
     for run in runs:
@@ -145,7 +144,7 @@ def _animate(runs: list[RunSet], output: Path, show: bool, systems: list[str] | 
                 bar.update(task, completed=done, total=total)
 
             assert run.mission is not None
-            path = output / f"{slug(run.label)}-{trial.system}-trial-{trial.trial:02d}.gif"
+            path = output / slug(f"{run.label}-{trial.system}-trial-{trial.trial:02d}.gif")
             figures += animate_trial(run.mission, trial, path, step)
             bar.remove_task(task)
     return figures
@@ -176,7 +175,7 @@ def report(
     if output is None:
         output = run_dirs[0] / "report" if len(run_dirs) == 1 else Path("report")
     result = build_report(run_dirs, output, animate=animate, show_progress=not as_json)
-    (output / "summary.json").write_text(json.dumps(common.to_jsonable(result.to_json()), indent=2) + "\n")
+    common.write_json(output / "summary.json", result.to_json())
     if as_json:
         common.print_json(result.to_json())
         return

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 from shapely.geometry import MultiPolygon, Polygon  # noqa: E402
 
+from commsnav.core import safeio  # noqa: E402
 from commsnav.core.maps import Map  # noqa: E402
 from commsnav.core.mission import Mission  # noqa: E402
 
@@ -145,8 +147,23 @@ def role_legend(ax: Axes, extra: Sequence[tuple[str, str]] = ()) -> None:
 
 
 def save(fig: Figure, path: Path) -> None:
-    """Save a figure as PNG and close it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Save a figure as PNG to exactly ``path`` and close it."""
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    write_png(fig, path, dpi=130)
+
+
+def write_png(fig: Figure, path: Path, **options: Any) -> None:
+    """Render a figure to PNG bytes and replace ``path`` with them whole; close the figure.
+
+    The name is used as given (matplotlib would add ``.png`` to a name without a suffix), and
+    a failed write leaves the previous file as it was (:func:`commsnav.core.safeio.atomic_write`).
+
+    Raises:
+        DataError: the path cannot be written.
+    """
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", **options)
+    finally:
+        plt.close(fig)
+    safeio.atomic_write(path, buffer.getvalue())

@@ -8,9 +8,11 @@ per frame), then written by pillow, so a 200 s run takes seconds. An MP4 is writ
 
 from __future__ import annotations
 
+import io
 import math
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -27,6 +29,7 @@ from PIL import Image
 from commsnav.cli import draw
 from commsnav.cli.draw import crop
 from commsnav.cli.report_figures import ROBOT_COLOURS, WITH_EVENT, FigureFile, draw_goals
+from commsnav.core import safeio
 from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.mission import Mission
 from commsnav.runlog.analysis import event_intervals
@@ -96,9 +99,13 @@ def write_mp4(ffmpeg: str, images: list[Image.Image], path: Path) -> str | None:
            f"{width}x{height}", "-r", str(PLAYBACK_FPS), "-i", "-", "-vf",
            "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p", str(path)]
     frames = b"".join(im.tobytes() for im in images)
-    proc = subprocess.run(cmd, input=frames, capture_output=True, check=False)
-    if proc.returncode != 0 or not path.is_file():
-        return proc.stderr.decode(errors="replace").strip() or f"exit code {proc.returncode}"
+    with tempfile.TemporaryDirectory(prefix="commsnav-mp4-") as scratch:
+        out = Path(scratch) / "animation.mp4"
+        cmd[-1] = str(out)
+        proc = subprocess.run(cmd, input=frames, capture_output=True, check=False)
+        if proc.returncode != 0 or not out.is_file():
+            return proc.stderr.decode(errors="replace").strip() or f"exit code {proc.returncode}"
+        safeio.atomic_write(path, safeio.read_regular(out, safeio.LIMITS["log"]))
     return None
 
 
@@ -179,11 +186,13 @@ def animate_trial(
     animated = update(0)
     for artist in animated:
         artist.set_animated(True)
-    path.parent.mkdir(parents=True, exist_ok=True)
     images = render(fig, animated, update, len(frames), progress)
     plt.close(fig)
     written = [path]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / PLAYBACK_FPS), loop=0)
+    gif = io.BytesIO()
+    images[0].save(gif, format="GIF", save_all=True, append_images=images[1:],
+                   duration=int(1000 / PLAYBACK_FPS), loop=0)
+    safeio.atomic_write(path, gif.getvalue())
     ffmpeg = shutil.which("ffmpeg")
     problem = None
     if ffmpeg:

@@ -55,12 +55,10 @@ def system_colour(system: str) -> str:
 
 
 def save(fig: MplFigure, path: Path) -> None:
-    """Save a figure as PNG and close it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Save a figure as PNG (whole, to exactly ``path``) and close it."""
     if fig.get_layout_engine() is None:
         fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    draw.write_png(fig, path, dpi=DPI)
 
 
 def band(ax: Axes, prof: Profile, colour: str, label: str, dotted: bool = True) -> None:

@@ -69,8 +69,7 @@ def patrol_rate_map(run: RunSet, path: Path) -> FigureFile:
     if image is not None:
         bar = fig.colorbar(image, ax=axes, shrink=0.8, pad=0.02)
         bar.set_label(f"mean delivered rate (yellow: a_min = {a_min:g})")
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
+    draw.write_png(fig, path, dpi=130, bbox_inches="tight")
     return FigureFile(
         path, f"{run.label}: delivered rate at each place",
         f"The map coloured by the mean delivered rate while the patrolling robot was in each "

@@ -36,7 +36,7 @@ LIMITS = {
     "image": 64 * MiB,
     "plan": 256 * MiB,
     "run.json": 64 * MiB,
-    "log": 2048 * MiB,
+    "log": 512 * MiB,
 }
 #: Largest occupancy-grid image, in pixels (a 4000 x 4000 ROS map: 200 m square at 5 cm).
 MAX_IMAGE_PIXELS = 16_000_000
@@ -199,14 +199,15 @@ def check_target(path: Path) -> None:
     """Raise unless ``path`` may be (re)written as a regular file.
 
     Raises:
-        DataError: the path is under /proc, /sys or /dev, or exists and is a directory, a
-            device, a FIFO or a socket.
+        DataError: the path is under /proc, /sys or /dev, exists and is a directory, a
+            device, a FIFO or a socket, or lies under something that is not a directory.
     """
     path = Path(path)
     _refuse_pseudo(path)
     try:
         info = os.lstat(path)
     except FileNotFoundError:
+        _check_ancestor(path)
         return
     except NotADirectoryError:
         raise DataError(path, 0, "cannot write: a component of the path is not a directory") from None
@@ -216,6 +217,15 @@ def check_target(path: Path) -> None:
         raise DataError(path, 0, "cannot write: it is a directory (give a file name)")
     if not (stat.S_ISREG(info.st_mode) or stat.S_ISLNK(info.st_mode)):
         raise DataError(path, 0, f"cannot write: not a regular file ({_kind(info.st_mode)})")
+
+
+def _check_ancestor(path: Path) -> None:
+    """The nearest existing ancestor of a missing path must be a directory."""
+    for parent in path.absolute().parents:
+        if os.path.lexists(parent):
+            if not parent.is_dir():
+                raise DataError(path, 0, f"cannot write: {parent} is not a directory")
+            return
 
 
 def make_dirs(path: Path) -> Path:
@@ -304,8 +314,9 @@ class RowFile:
     """A new file that grows by whole rows (CSV lines), never a partial one.
 
     The file is created (never opened if it exists, never through a link) and every
-    :meth:`write` is one ``write`` of complete lines; if it fails part way (a full disk) the
-    file is cut back to its last complete row before the error is raised.
+    :meth:`write` adds complete lines; if it fails part way (a full disk, or an interrupt
+    between two system calls) the file is cut back to its last complete row before the
+    error is raised.
 
     Args:
         path: the file to create.
@@ -343,13 +354,20 @@ class RowFile:
         try:
             _write_all(self._fd, payload)
         except OSError as exc:
-            try:
-                os.ftruncate(self._fd, self.size)
-                os.lseek(self._fd, self.size, os.SEEK_SET)
-            except OSError:
-                pass
+            self._cut()
             raise DataError(self.path, 0, f"cannot write: {_problem(exc)} (kept the rows before)") from None
+        except BaseException:  # KeyboardInterrupt part way: no half row either
+            self._cut()
+            raise
         self.size += len(payload)
+
+    def _cut(self) -> None:
+        assert self._fd is not None
+        try:
+            os.ftruncate(self._fd, self.size)
+            os.lseek(self._fd, self.size, os.SEEK_SET)
+        except OSError:
+            pass
 
     def sync(self) -> None:
         """Flush the file to the disk (fsync)."""

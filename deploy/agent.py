@@ -20,12 +20,11 @@ fault ends the run with ``status: failed``).
 
 from __future__ import annotations
 
-import csv
 import math
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TextIO
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -36,11 +35,12 @@ from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task
 from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.core.planner.plan import Plan
+from commsnav.core.safeio import RowFile
 from commsnav.drivers.base import centre_pose, point_of
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
 from commsnav.drivers.radio import RadioLink
-from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
+from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog, csv_text
 
 RADIO_COLUMNS = ("t", "robot", "heard", "rssi_dbm", "chunks", "late")
 
@@ -126,14 +126,10 @@ class Agent:
         self.last_pose: FloatArray | None = None
         self.last_point: FloatArray | None = None
         self.log: RunLog | None = None
-        self._radio_file: TextIO | None = None
-        self._radio_csv: Any = None
+        self._radio_file: RowFile | None = None
         if log_dir is not None:
             self.log = RunLog(log_dir, self.labels, self._meta(plan, meta or {}))
-            self._radio_file = (log_dir / "radio.csv").open("a", newline="")
-            self._radio_csv = csv.writer(self._radio_file)
-            if (log_dir / "radio.csv").stat().st_size == 0:
-                self._radio_csv.writerow(RADIO_COLUMNS)
+            self._radio_file = RowFile(log_dir / "radio.csv", csv_text([RADIO_COLUMNS]))
 
     def run(self, duration: float, stop: threading.Event | None = None) -> str:
         """Run rounds until ``duration`` seconds have passed or ``stop`` is set.
@@ -254,12 +250,11 @@ class Agent:
             for j, k in zip(*np.nonzero(routing.alpha > ROUTE_THRESHOLD), strict=True)
         ]
         self.log.append([row], routes)
-        if self._radio_csv is not None and self._radio_file is not None:
+        if self._radio_file is not None:
             heard = " ".join(self.ids[m.sender] for m in inbox)
             rssi = "" if self.stats.rssi_dbm is None or not inbox else self.stats.rssi_dbm
             chunks = self.stats.chunks
-            self._radio_csv.writerow([round(t, 4), self.robot, heard, rssi, chunks, round(late, 4)])
-            self._radio_file.flush()
+            self._radio_file.write(csv_text([[round(t, 4), self.robot, heard, rssi, chunks, round(late, 4)]]))
 
     def _meta(self, plan: Plan, extra: dict[str, Any]) -> dict[str, Any]:
         m = self.mission

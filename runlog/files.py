@@ -8,29 +8,39 @@ from typing import Any
 
 import numpy as np
 
+from commsnav.core import safeio
 from commsnav.core.errors import DataError
 
 
-def read_json(path: Path, missing: str = "file not found") -> Any:
-    """Parse a JSON file.
+def read_json(path: Path, missing: str = "file not found", kind: str = "run.json") -> Any:
+    """Parse a JSON file (a regular file of at most ``safeio.LIMITS[kind]`` bytes).
+
+    ``NaN`` and ``Infinity`` (which Python's json writes and reads, but JSON has not) are
+    refused, and so is nesting deeper than Python's recursion limit.
 
     Args:
         path: the file.
         missing: the message when it does not exist.
+        kind: which size limit applies (``plan`` or ``run.json``).
 
     Raises:
-        DataError: the file is missing, unreadable or not JSON (with the line of the error).
+        DataError: the file is missing, not a regular file, too large, unreadable or not
+            JSON (with the line of the error).
     """
+    text = safeio.read_text(path, safeio.LIMITS[kind], missing)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(path, 0, missing) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, 0, f"cannot read: {exc}") from None
-    try:
-        return json.loads(text)
+        data = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise DataError(path, exc.lineno, f"not valid JSON: {exc.msg} (column {exc.colno})") from None
+    except ValueError as exc:
+        raise DataError(path, 0, f"not valid JSON: {exc}") from None
+    except RecursionError:
+        raise DataError(path, 0, "not valid JSON here: nested too deeply") from None
+    return data
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
 
 
 def to_jsonable(value: Any) -> Any:

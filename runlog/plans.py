@@ -1,33 +1,32 @@
-"""Reading a plan file written by ``commsnav plan`` (and checking it fits the mission)."""
+"""Reading a plan file written by ``commsnav plan`` and checking it fits the mission."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import ValidationError
-
 from commsnav.core.errors import DataError
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
+from commsnav.core.planner.plan_check import plan_problem
 from commsnav.runlog.files import read_json
 
 
-def read_plan(path: Path, mission: Mission) -> Plan:
-    """Load a plan.json and check that it was made for this mission's team.
+def read_plan(path: Path, mission: Mission, accept_other_digest: bool = False) -> Plan:
+    """Load a plan.json and check that it is a sound plan of this mission.
+
+    Args:
+        path: the plan file (a regular file of at most ``safeio.LIMITS["plan"]`` bytes).
+        mission: the loaded mission.
+        accept_other_digest: accept a plan made from other mission or map bytes when robots,
+            starts, flows, channel and task kind are the same (``--ignore-digest``).
 
     Raises:
-        DataError: the file is missing, not JSON, not a plan, or for another team.
+        DataError: the file is missing, not JSON, not a plan, made for another mission, or
+            not sound (see :mod:`commsnav.core.planner.plan_check`); the message says what differs.
     """
-    data = read_json(path, "plan file not found")
-    try:
-        plan = Plan.model_validate(data)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise DataError(path, 0, f"not a commsnav plan: {where}: {first['msg']}") from None
-    if plan.ids != mission.ids:
-        raise DataError(
-            path, 0,
-            f"the plan is for robots {', '.join(plan.ids)}, the mission has {', '.join(mission.ids)}",
-        )
+    data = read_json(path, "plan file not found", kind="plan")
+    plan = Plan.from_dict(data, str(path))
+    problem = plan_problem(plan, mission, accept_other_digest)
+    if problem:
+        raise DataError(path, 0, problem)
     return plan

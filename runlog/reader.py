@@ -15,9 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from commsnav.core import safeio
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.errors import DataError
 from commsnav.runlog.files import read_json
+from commsnav.runlog.meta import check_meta
 from commsnav.runlog.writer import BASE_COLUMNS, ROUTE_COLUMNS
 
 TRIAL_DIR = re.compile(r"trial-\d+$")
@@ -146,28 +148,13 @@ def find_trials(run_dir: Path) -> list[Path]:
 
 
 def read_meta(path: Path) -> dict[str, Any]:
-    """Read and check a run.json.
+    """Read and check a run.json (:mod:`commsnav.runlog.meta`).
 
     Raises:
-        DataError: missing, not JSON, or without the keys a report needs.
+        DataError: missing, not JSON, or a key a report needs missing or of the wrong type.
     """
     meta = read_json(path, "file not found (every trial directory has a run.json)")
-    if not isinstance(meta, dict):
-        raise DataError(path, 0, f"expected a JSON object, got {type(meta).__name__}")
-    for key, kind in (("system", str), ("robots", list), ("flows", list), ("task_robot", str)):
-        if not isinstance(meta.get(key), kind):
-            raise DataError(path, 0, f"key '{key}' missing or not a {kind.__name__}")
-    try:
-        ids = [str(r["id"]) for r in meta["robots"]]
-        [(str(f["label"]), float(f["a_min"])) for f in meta["flows"]]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DataError(path, 0, f"robots need an 'id' and flows a 'label' and 'a_min' ({exc})") from None
-    if meta["task_robot"] not in ids:
-        raise DataError(path, 0, f"task_robot {meta['task_robot']!r} is not one of the robots")
-    outcome = meta.get("outcome")
-    if outcome is not None and not isinstance(outcome, dict):
-        raise DataError(path, 0, "'outcome' is not a JSON object")
-    return meta
+    return check_meta(meta, path)
 
 
 def read_trial(directory: Path) -> TrialLog:
@@ -203,12 +190,8 @@ def read_trial(directory: Path) -> TrialLog:
 
 def _lines(path: Path, what: str) -> list[str]:
     """The lines of a CSV (without newlines), refusing an incomplete last line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(path, 0, f"file not found (every trial directory has a {what})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, 0, f"cannot read: {exc}") from None
+    missing = f"file not found (every trial directory has a {what})"
+    text = safeio.read_text(path, safeio.LIMITS["log"], missing)
     if not text.strip():
         raise DataError(path, 1, "the file is empty (expected a header row)")
     lines = text.split("\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -10,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.errors import CommsnavError, InfeasibleError, PlanningError
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
@@ -67,8 +69,14 @@ def route_rows(tick: Tick, ids: tuple[str, ...], labels: tuple[str, ...]) -> lis
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """Run one trial, logging as it goes; returns run.json's content.
 
-    A KeyboardInterrupt ends the trial early: what was logged is kept, and run.json says
-    ``status: interrupted``.
+    A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) ends the trial early: what was
+    logged is kept and run.json says ``status: interrupted``. An error ends it too, with
+    ``status: failed`` and ``error`` (its type, message, the exit code it stands for and, for
+    a bug, the traceback) in run.json.
+
+    Raises:
+        CommsnavError: the mission or plan cannot be read, the trial directory cannot be
+            created, or run.json cannot be written (a full disk: the last good one is kept).
     """
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
@@ -89,28 +97,59 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "window": mission.spec.simulation.window,
     }
     log = RunLog(Path(job.directory), labels, meta)
-    team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
     recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
+    error: dict[str, Any] | None = None
     try:
+        team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
         result = run_to_end(simulate(mission, team, trial_seed(job.seed, job.trial), job.duration),
                             recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
+        recorder.flush()
     except KeyboardInterrupt:
         status = "interrupted"
-    finally:
-        recorder.flush()
-        wall = time.perf_counter() - started
-        last = recorder.last
-        final = {} if last is None else {
-            "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
-        }
-        log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final)
+    except Exception as exc:  # recorded in run.json: the command's exit code says so
+        status, error = "failed", failure(exc)
+    if status != "failed":
+        try:
+            recorder.flush()
+        except CommsnavError as exc:
+            status, error, outcome = "failed", failure(exc), None
+    wall = time.perf_counter() - started
+    last = recorder.last
+    final = {} if last is None else {
+        "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
+    }
+    extra = {"error": error} if error else {}
+    for attempt in range(2):  # a first signal that lands in finish() must not lose the record
+        try:
+            log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final, **extra)
+            break
+        except KeyboardInterrupt:
+            if attempt:
+                raise
     return log.meta
+
+
+def failure(exc: BaseException) -> dict[str, Any]:
+    """How an error that ended a trial is recorded in run.json's ``error``.
+
+    ``exit_code`` is what the command exits with for it: 2 for bad input or a file that
+    cannot be written, 3 for an infeasible problem, 1 for a bug (with its traceback).
+    """
+    out: dict[str, Any] = {"type": type(exc).__name__, "message": str(exc)}
+    if isinstance(exc, InfeasibleError | PlanningError):
+        out["exit_code"] = 3
+    elif isinstance(exc, CommsnavError):
+        out["exit_code"] = 2
+    else:
+        out["exit_code"] = 1
+        out["traceback"] = "".join(traceback.format_exception(exc))
+    return out
 
 
 class _Recorder:
@@ -136,8 +175,9 @@ class _Recorder:
             self.flush()
 
     def flush(self) -> None:
-        self.log.append(self.rows, self.routes)
-        self.rows, self.routes = [], []
+        rows, routes = self.rows, self.routes
+        self.rows, self.routes = [], []  # the log owns them now (see RunLog.append)
+        self.log.append(rows, routes)
 
 
 def _below_near(mission: Any, task: TaskSpecResolved, track: list[tuple[float, np.ndarray, np.ndarray]]

@@ -1,4 +1,4 @@
-"""Run logs: a tidy CSV appended and flushed as the run goes, and a ``run.json``.
+"""Run logs: a tidy CSV that grows by whole rows, flushed as the run goes, and a ``run.json``.
 
 The same format is written by ``commsnav simulate`` and ``commsnav deploy`` and read by
 ``commsnav report`` (see docs/run-format.md). ``run.json`` is written when the run starts
@@ -8,15 +8,17 @@ The same format is written by ``commsnav simulate`` and ``commsnav deploy`` and 
 from __future__ import annotations
 
 import csv
+import io
 import json
-import os
 import platform
 from collections.abc import Iterable, Sequence
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
+from commsnav.core import safeio
+from commsnav.core.errors import DataError
 from commsnav.runlog.files import to_jsonable
 
 BASE_COLUMNS = ("t", "robot", "role", "x", "y", "waypoint", "speed", "stalled", "failed")
@@ -44,60 +46,89 @@ def versions() -> dict[str, str]:
 
 
 class RunLog:
-    """One run's directory: ``log.csv`` and ``run.json``.
+    """One run's directory: ``log.csv``, ``routes.csv`` and ``run.json``.
 
-    Rows are appended and flushed (and fsynced every ``sync_every`` writes) as they come, so
-    nothing written is lost when the process dies.
+    The CSVs are created new (a run log is never appended to: an existing one is an error)
+    and grow by whole rows, flushed as they come and fsynced every ``SYNC_EVERY`` writes, so
+    nothing written is lost when the process dies and a full disk never leaves half a row.
+    ``run.json`` is replaced atomically each time it is written.
+
+    Raises:
+        DataError: the directory cannot be created, a log file exists already, or a write
+            fails (naming the file).
     """
+
+    SYNC_EVERY = 20
 
     def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any]) -> None:
         self.directory = directory
-        directory.mkdir(parents=True, exist_ok=True)
+        safeio.make_dirs(directory)
         self.csv_path = directory / "log.csv"
         self.routes_path = directory / "routes.csv"
         self.json_path = directory / "run.json"
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
         self._cols = columns(flow_labels)
-        self._file: TextIO = self.csv_path.open("a", newline="")
-        self._writer = csv.writer(self._file)
-        if self.csv_path.stat().st_size == 0:
-            self._writer.writerow(self._cols)
-            self._file.flush()
-        self._routes_file: TextIO = self.routes_path.open("a", newline="")
-        self._routes = csv.writer(self._routes_file)
-        if self.routes_path.stat().st_size == 0:
-            self._routes.writerow(ROUTE_COLUMNS)
-            self._routes_file.flush()
+        self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]))
+        self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]))
         self._writes = 0
+        self._pending: list[tuple[safeio.RowFile, str]] = []
         self.write_meta()
 
     def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = ()) -> None:
-        """Append rows (in column order) and routing rows, and flush them to the files."""
-        self._writer.writerows(rows)
-        self._routes.writerows(routes)
-        self._file.flush()
-        self._routes_file.flush()
+        """Append rows (in column order) and routing rows to the two CSVs, as whole rows.
+
+        Rows handed over are never lost nor written twice: if an interrupt or an error stops
+        the writes, what was not written yet is written by the next :meth:`append` or by
+        :meth:`finish`.
+        """
+        self._pending += [(self._file, csv_text(rows)), (self._routes_file, csv_text(routes))]
+        self._drain()
         self._writes += 1
-        if self._writes % 20 == 0:
-            os.fsync(self._file.fileno())
-            os.fsync(self._routes_file.fileno())
+        if self._writes % self.SYNC_EVERY == 0:
+            self._file.sync()
+            self._routes_file.sync()
+
+    def _drain(self) -> None:
+        while self._pending:
+            target, text = self._pending[0]
+            target.write(text)
+            self._pending.pop(0)
 
     def write_meta(self) -> None:
         """(Re)write run.json atomically."""
-        tmp = self.json_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(to_jsonable(self.meta), indent=2) + "\n")
-        tmp.replace(self.json_path)
+        safeio.atomic_write(self.json_path, json.dumps(to_jsonable(self.meta), indent=2) + "\n")
+
+    def close(self) -> None:
+        """Write what is pending, close the CSVs (fsynced); closing twice is fine."""
+        try:
+            self._drain()
+        finally:
+            self._file.close()
+            self._routes_file.close()
 
     def finish(self, status: str, outcome: dict[str, Any] | None = None, **extra: Any) -> None:
-        """Close the CSV and record how the run ended."""
-        for handle in (self._file, self._routes_file):
-            handle.flush()
-            os.fsync(handle.fileno())
-            handle.close()
+        """Close the CSVs and record how the run ended in run.json.
+
+        Raises:
+            DataError: a file cannot be written (for a run that did not already fail of it);
+                the CSVs are closed all the same.
+        """
+        try:
+            self.close()
+        except DataError:
+            if status != "failed":
+                raise
         self.meta.update(status=status, finished=_now(), **extra)
         if outcome is not None:
             self.meta["outcome"] = outcome
         self.write_meta()
+
+
+def csv_text(rows: Iterable[Sequence[Any]]) -> str:
+    """Rows as CSV text (one newline per row), ready to be written whole."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
 
 
 def _now() -> str:

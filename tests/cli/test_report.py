@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,9 +41,13 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     mission = root / "early-stall.yaml"
     mission.write_text(yaml.safe_dump(data))
     stall = root / "stall"
+    stall.mkdir()
     for system in ("hybrid", "centralized"):
-        assert _cli("simulate", mission, "--plan", corner / "plan.json", "--system", system, "--trials", "2",
-                    "--duration", DURATION, "-o", stall, "--json") == 0
+        # another mission file with the same robots, starts, flows and channel: --ignore-digest;
+        # a directory never holds two runs, so each system is simulated apart and moved in
+        assert _cli("simulate", mission, "--plan", corner / "plan.json", "--ignore-digest", "--system",
+                    system, "--trials", "2", "--duration", DURATION, "-o", root / system, "--json") == 0
+        shutil.move(root / system / system, stall / system)
     return {"corner": corner, "stall": stall}
 
 

@@ -36,7 +36,10 @@ def test_simulate_all_systems_writes_logs(run_cli, tmp_path):
 def test_simulate_reads_a_plan_and_rejects_a_foreign_one(run_cli, tmp_path):
     plan = tmp_path / "plan.json"
     assert run_cli("plan", "levine-corner", "-o", plan, "--json").code == 0
-    ok = run_cli("simulate", "levine-stall", "--plan", plan, "--duration", "5", "-o", tmp_path / "r")
+    other = run_cli("simulate", "levine-stall", "--plan", plan, "--duration", "5", "-o", tmp_path / "r")
+    assert other.code == 2 and "--ignore-digest" in other.err  # another mission file
+    ok = run_cli("simulate", "levine-stall", "--plan", plan, "--ignore-digest", "--duration", "5",
+                 "-o", tmp_path / "r")
     assert ok.code == 0, ok.err
     bad = run_cli("simulate", "lab-tee", "--plan", plan, "--duration", "5", "-o", tmp_path / "r2")
     assert bad.code == 2 and "the plan is for robots" in bad.err
