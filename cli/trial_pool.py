@@ -11,6 +11,7 @@ an answer has its trial recorded as ``failed``.
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import time
 from collections.abc import Callable
@@ -188,8 +189,6 @@ def record_failure(job: TrialJob, error: dict[str, Any]) -> dict[str, Any]:
     meta.update(status=status, error=error)
     if path.parent.is_dir():
         try:
-            import json
-
             safeio.atomic_write(path, json.dumps(to_jsonable(meta), indent=2) + "\n")
         except CommsnavError:
             pass

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
-from commsnav.core.errors import CommsnavError, InfeasibleError, PlanningError
+from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, PlanningError
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
@@ -132,6 +132,11 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         except KeyboardInterrupt:
             if attempt:
                 raise
+        except DataError as exc:
+            if error is None:
+                raise
+            detail = f"{exc.detail}; the trial had failed: {error['message']}"
+            raise DataError(exc.file, exc.line, detail) from None
     return log.meta
 
 
