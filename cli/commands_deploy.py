@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Annotated, NoReturn
 
 import typer
+from rich.markup import escape
 
 from commsnav.cli import common, interrupts
 from commsnav.cli.common import console, err_console
@@ -219,5 +220,5 @@ def _plan(loaded: Mission) -> Plan:
 
 
 def _bad(text: str) -> NoReturn:
-    err_console.print(f"[bold red]error:[/] {text}", highlight=False)
+    err_console.print(f"[bold red]error:[/] {escape(text)}", highlight=False)
     raise typer.Exit(common.EXIT_BAD_INPUT)

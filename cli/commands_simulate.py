@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from commsnav.cli import common, interrupts
@@ -115,7 +116,7 @@ def _finish(result: PoolResult, root: Path) -> None:
         bug = int(error.get("exit_code", 1)) == 1
         err_console.print(
             f"[bold red]{'internal error' if bug else 'error'}:[/] {meta.get('system')} trial "
-            f"{meta.get('trial')} failed: {error.get('type', '?')}: {error.get('message', '?')} "
+            f"{meta.get('trial')} failed: {error.get('type', '?')}: {escape(str(error.get('message', '?')))} "
             f"({'a bug in commsnav; the traceback is' if bug else 'recorded'} in its run.json)",
             highlight=False, soft_wrap=True,
         )

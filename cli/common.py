@@ -13,6 +13,7 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from commsnav.cli import interrupts
 from commsnav.core import safeio
@@ -43,7 +44,7 @@ def exit_code_of(exc: CommsnavError) -> int:
 
 def report_error(exc: CommsnavError) -> int:
     """Print an error for a person (no traceback) and return its exit code."""
-    err_console.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", markup=True, highlight=False, soft_wrap=True)
     return exit_code_of(exc)
 
 
@@ -81,7 +82,7 @@ def _internal_error(exc: Exception) -> int:
     where = write_crash_dump(traceback.format_exc())
     saved = f"The traceback is in {where}" if where else "The traceback could not be saved"
     err_console.print(
-        f"[bold red]internal error:[/] {type(exc).__name__}: {exc}\n"
+        f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))}\n"
         f"This is a bug in commsnav. {saved}; set COMMSNAV_DEBUG=1 to see it here.",
         highlight=False,
     )

@@ -316,7 +316,7 @@ class RowFile:
     The file is created (never opened if it exists, never through a link) and every
     :meth:`write` adds complete lines; if it fails part way (a full disk, or an interrupt
     between two system calls) the file is cut back to its last complete row before the
-    error is raised.
+    error is raised. Numbered batches make a repeated write harmless (see :meth:`write`).
 
     Args:
         path: the file to create.
@@ -336,36 +336,47 @@ class RowFile:
             raise DataError(self.path, 0, "exists already: a run log is never appended to") from None
         except OSError as exc:
             raise DataError(self.path, 0, f"cannot create: {_problem(exc)}") from None
-        self.size = 0
+        self._mark = (0, -1)  # (bytes written, last batch number): one attribute, set at once
         if header:
             self.write(header)
 
-    def write(self, text: str) -> None:
+    @property
+    def size(self) -> int:
+        """Bytes of complete rows in the file."""
+        return self._mark[0]
+
+    def write(self, text: str, batch: int | None = None) -> None:
         """Append complete lines (``text`` ends with a newline).
+
+        Args:
+            text: the lines.
+            batch: a number that increases with every batch of rows; a batch that was written
+                already is skipped, so a caller interrupted after the write may repeat it.
 
         Raises:
             DataError: the write failed; the file ends with the last complete row.
         """
         if self._fd is None:
             raise DataError(self.path, 0, "written after it was closed")
-        if not text:
+        size, last = self._mark
+        if batch is not None and batch <= last:
             return
         payload = text.encode("utf-8")
         try:
             _write_all(self._fd, payload)
         except OSError as exc:
-            self._cut()
+            self._cut(size)
             raise DataError(self.path, 0, f"cannot write: {_problem(exc)} (kept the rows before)") from None
         except BaseException:  # KeyboardInterrupt part way: no half row either
-            self._cut()
+            self._cut(size)
             raise
-        self.size += len(payload)
+        self._mark = (size + len(payload), last if batch is None else batch)
 
-    def _cut(self) -> None:
+    def _cut(self, size: int) -> None:
         assert self._fd is not None
         try:
-            os.ftruncate(self._fd, self.size)
-            os.lseek(self._fd, self.size, os.SEEK_SET)
+            os.ftruncate(self._fd, size)
+            os.lseek(self._fd, size, os.SEEK_SET)
         except OSError:
             pass
 

@@ -249,12 +249,13 @@ class Agent:
             [round(t, 4), self.labels[k], self.robot, self.ids[j], round(float(routing.alpha[j, k]), 4)]
             for j, k in zip(*np.nonzero(routing.alpha > ROUTE_THRESHOLD), strict=True)
         ]
-        self.log.append([row], routes)
+        self.log.append([row], routes, self.stats.rounds)
         if self._radio_file is not None:
             heard = " ".join(self.ids[m.sender] for m in inbox)
             rssi = "" if self.stats.rssi_dbm is None or not inbox else self.stats.rssi_dbm
             chunks = self.stats.chunks
-            self._radio_file.write(csv_text([[round(t, 4), self.robot, heard, rssi, chunks, round(late, 4)]]))
+            radio_row = [round(t, 4), self.robot, heard, rssi, chunks, round(late, 4)]
+            self._radio_file.write(csv_text([radio_row]), self.stats.rounds)
 
     def _meta(self, plan: Plan, extra: dict[str, Any]) -> dict[str, Any]:
         m = self.mission

@@ -111,7 +111,10 @@ def check_meta(data: Any, path: Any) -> dict[str, Any]:
         where = ".".join(str(p) for p in err["loc"]) or "(top)"
         given = err.get("input")
         shown = "" if isinstance(given, dict | list) or given is None else f", got {given!r}"[:80]
+        msg = str(err["msg"]).removeprefix("Value error, ")
         if err["type"] == "missing":
             raise DataError(path, 0, f"key '{where}' missing") from None
-        raise DataError(path, 0, f"key '{where}': {err['msg']}{shown}") from None
+        if not err["loc"]:
+            raise DataError(path, 0, msg) from None
+        raise DataError(path, 0, f"key '{where}': {msg}{shown}") from None
     return data

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -114,11 +114,17 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         status = "interrupted"
     except Exception as exc:  # recorded in run.json: the command's exit code says so
         status, error = "failed", failure(exc)
-    if status != "failed":
-        try:
-            recorder.flush()
-        except CommsnavError as exc:
-            status, error, outcome = "failed", failure(exc), None
+    if error is None or error["type"] != "DataError":  # keep what was logged, unless the log broke
+        for attempt in range(2):  # a first signal landing here: the batch is written once, whole
+            try:
+                recorder.flush()
+                break
+            except KeyboardInterrupt:
+                if attempt:
+                    raise
+            except CommsnavError as exc:
+                status, error, outcome = "failed", error or failure(exc), None
+                break
     wall = time.perf_counter() - started
     last = recorder.last
     final = {} if last is None else {
@@ -157,32 +163,53 @@ def failure(exc: BaseException) -> dict[str, Any]:
     return out
 
 
+@dataclass
+class _Batch:
+    """Ticks not yet handed to the log, and the number their batch will be written as."""
+
+    number: int
+    ticks: list[tuple[Tick, list[list[Any]], list[list[Any]]]] = field(default_factory=list)
+
+
 class _Recorder:
-    """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks."""
+    """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks.
+
+    A tick is added in one step and a written batch replaced in one step, so an interrupt
+    at any point leaves every tick either in the log once or still in the batch, and
+    :attr:`last` is always the last tick of the log plus the batch: nothing lost or doubled.
+    """
 
     def __init__(self, log: RunLog, ids: tuple[str, ...], roles: tuple[str, ...],
                  labels: tuple[str, ...], task_robot: int) -> None:
         self.log, self.ids, self.roles, self.labels = log, ids, roles, labels
         self.task_robot = task_robot
-        self.rows: list[list[Any]] = []
-        self.routes: list[list[Any]] = []
+        self.batch = _Batch(0)
         self.notices: list[dict[str, Any]] = []
         self.track: list[tuple[float, np.ndarray, np.ndarray]] = []  # t, task robot, rates
-        self.last: Tick | None = None
+        self._written_last: Tick | None = None
+
+    @property
+    def last(self) -> Tick | None:
+        """The last tick recorded."""
+        return self.batch.ticks[-1][0] if self.batch.ticks else self._written_last
 
     def on_tick(self, tick: Tick) -> None:
-        self.last = tick
+        rows = tick_rows(tick, self.ids, self.roles)
+        routes = route_rows(tick, self.ids, self.labels)
+        self.batch.ticks.append((tick, rows, routes))
         self.track.append((tick.t, tick.positions[self.task_robot], tick.rates))
-        self.rows.extend(tick_rows(tick, self.ids, self.roles))
-        self.routes.extend(route_rows(tick, self.ids, self.labels))
         self.notices.extend({"t": tick.t, "event": text} for text in tick.notices)
-        if len(self.rows) >= ROWS_PER_WRITE * len(self.ids):
+        if len(self.batch.ticks) >= ROWS_PER_WRITE:
             self.flush()
 
     def flush(self) -> None:
-        rows, routes = self.rows, self.routes
-        self.rows, self.routes = [], []  # the log owns them now (see RunLog.append)
-        self.log.append(rows, routes)
+        batch = self.batch
+        if not batch.ticks:
+            return
+        self.log.append([r for _, rows, _ in batch.ticks for r in rows],
+                        [r for _, _, routes in batch.ticks for r in routes], batch.number)
+        self._written_last = batch.ticks[-1][0]
+        self.batch = _Batch(batch.number + 1)
 
 
 def _below_near(mission: Any, task: TaskSpecResolved, track: list[tuple[float, np.ndarray, np.ndarray]]

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 from commsnav.core import safeio
-from commsnav.core.errors import DataError
 from commsnav.runlog.files import to_jsonable
 
 BASE_COLUMNS = ("t", "robot", "role", "x", "y", "waypoint", "speed", "stalled", "failed")
@@ -71,53 +70,42 @@ class RunLog:
         self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]))
         self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]))
         self._writes = 0
-        self._pending: list[tuple[safeio.RowFile, str]] = []
         self.write_meta()
 
-    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = ()) -> None:
+    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = (),
+               batch: int | None = None) -> None:
         """Append rows (in column order) and routing rows to the two CSVs, as whole rows.
 
-        Rows handed over are never lost nor written twice: if an interrupt or an error stops
-        the writes, what was not written yet is written by the next :meth:`append` or by
-        :meth:`finish`.
+        Args:
+            rows: log.csv rows.
+            routes: routes.csv rows.
+            batch: the batch's number (increasing): a caller interrupted part way repeats the
+                same batch, and what was written of it already is not written twice.
         """
-        self._pending += [(self._file, csv_text(rows)), (self._routes_file, csv_text(routes))]
-        self._drain()
+        log_text, routes_text = csv_text(rows), csv_text(routes)
+        self._file.write(log_text, batch)
+        self._routes_file.write(routes_text, batch)
         self._writes += 1
         if self._writes % self.SYNC_EVERY == 0:
             self._file.sync()
             self._routes_file.sync()
-
-    def _drain(self) -> None:
-        while self._pending:
-            target, text = self._pending[0]
-            target.write(text)
-            self._pending.pop(0)
 
     def write_meta(self) -> None:
         """(Re)write run.json atomically."""
         safeio.atomic_write(self.json_path, json.dumps(to_jsonable(self.meta), indent=2) + "\n")
 
     def close(self) -> None:
-        """Write what is pending, close the CSVs (fsynced); closing twice is fine."""
-        try:
-            self._drain()
-        finally:
-            self._file.close()
-            self._routes_file.close()
+        """Close the CSVs (fsynced); closing twice is fine."""
+        self._file.close()
+        self._routes_file.close()
 
     def finish(self, status: str, outcome: dict[str, Any] | None = None, **extra: Any) -> None:
         """Close the CSVs and record how the run ended in run.json.
 
         Raises:
-            DataError: a file cannot be written (for a run that did not already fail of it);
-                the CSVs are closed all the same.
+            DataError: run.json cannot be written (the previous one is kept).
         """
-        try:
-            self.close()
-        except DataError:
-            if status != "failed":
-                raise
+        self.close()
         self.meta.update(status=status, finished=_now(), **extra)
         if outcome is not None:
             self.meta["outcome"] = outcome

@@ -76,7 +76,10 @@ def in_namespace(script: str, cwd: Path) -> subprocess.CompletedProcess:
 
     ``$COMMSNAV`` in the script runs the real CLI.
     """
-    env = {**os.environ, "COMMSNAV": " ".join(f"'{a}'" for a in COMMSNAV)}
+    wrapper = cwd / "commsnav.sh"
+    run = "from commsnav.cli.app import main; main()"
+    wrapper.write_text(f"#!/bin/sh\nexec '{sys.executable}' -c '{run}' \"$@\"\n")
+    wrapper.chmod(0o755)
+    env = {**os.environ, "COMMSNAV": str(wrapper)}
     return subprocess.run(["unshare", "-rm", "sh", "-c", script], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=120)
-

@@ -7,10 +7,10 @@ import time
 
 import pytest
 import yaml
-from hostile_kit import MAP, mission_data, write_mission
 
 from commsnav.core.mission import MissionSpec
 from helpers import ROOT
+from hostile_kit import MAP, mission_data, write_mission
 
 
 def _bad(run_cli, path, key, *words):

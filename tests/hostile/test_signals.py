@@ -1,0 +1,134 @@
+"""SIGTERM is Ctrl-C (issue 13, class 2): flushed logs, run.json interrupted, 143; workers stop."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+from hostile_kit import spawn, stuck_mission
+
+
+def _wait_for(predicate, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def _rows_logged(log: Path, at_least: int = 50) -> bool:
+    try:
+        return log.read_text().count("\n") > at_least
+    except OSError:
+        return False
+
+
+def _descendants(pid: int) -> set[int]:
+    parents: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                parents[int(entry)] = int(open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _check_trial(trial: Path) -> dict:
+    meta = json.loads((trial / "run.json").read_text())
+    assert meta["status"] == "interrupted", meta["status"]
+    text = (trial / "log.csv").read_text()
+    assert text.endswith("\n")
+    rows = list(csv.DictReader(text.splitlines()))
+    assert len({len(r) for r in rows}) == 1
+    # nothing buffered was lost: the last logged round is the last one run
+    assert float(rows[-1]["t"]) == round(meta["final_t"], 4)
+    return meta
+
+
+def test_sigterm_during_simulate(tmp_path, tee_plan):
+    mission = stuck_mission(tmp_path / "stuck.yaml")
+    out = tmp_path / "run"
+    proc = spawn("simulate", mission, "--plan", tee_plan, "--ignore-digest", "-o", out)
+    assert _wait_for(lambda: _rows_logged(out / "hybrid" / "trial-00" / "log.csv"))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "interrupted: kept the 1 trial logs" in err and "Traceback" not in err
+    _check_trial(out / "hybrid" / "trial-00")
+    assert (out / "summary.json").is_file()
+
+
+def _interrupt_workers(tmp_path, tee_plan, sig):
+    mission = stuck_mission(tmp_path / "stuck.yaml")
+    out = tmp_path / "run"
+    proc = spawn("simulate", mission, "--plan", tee_plan, "--ignore-digest", "--trials", "4",
+                 "--workers", "2", "-o", out)
+    trials = [out / "hybrid" / f"trial-{i:02d}" for i in range(2)]
+    assert _wait_for(lambda: all(_rows_logged(t / "log.csv") for t in trials))
+    workers = _descendants(proc.pid)
+    assert workers
+    started = time.monotonic()
+    proc.send_signal(sig)  # to the parent only, as `kill` does
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - started < 30
+    assert proc.returncode == 128 + sig, err
+    assert "2 trial(s) not started" in err and "Traceback" not in err
+    for trial in trials:
+        _check_trial(trial)
+    assert not (out / "hybrid" / "trial-02").exists()
+    assert _wait_for(lambda: not any(_alive(p) for p in workers), timeout=10), "orphaned workers"
+
+
+def test_sigint_to_the_parent_of_workers(tmp_path, tee_plan):
+    _interrupt_workers(tmp_path, tee_plan, signal.SIGINT)
+
+
+def test_sigterm_to_the_parent_of_workers(tmp_path, tee_plan):
+    _interrupt_workers(tmp_path, tee_plan, signal.SIGTERM)
+
+
+def test_sigterm_during_deploy_stops_the_motors_first(run_cli, tmp_path, tee_plan, monkeypatch):
+    from commsnav.deploy import hardware
+
+    speeds: dict[str, tuple[float, float]] = {}
+    stop = hardware.EmulatedTeam.stop
+
+    def stop_and_look(team):  # what the emulated motors were told last, before they are stopped
+        speeds.update({robot: motors.speeds() for robot, motors in team.motors.items()})
+        stop(team)
+
+    monkeypatch.setattr(hardware.EmulatedTeam, "stop", stop_and_look)
+    out = tmp_path / "deploy"
+    log = out / "log.csv"
+    timer = threading.Thread(target=lambda: _wait_for(lambda: _rows_logged(log, 20))
+                             and os.kill(os.getpid(), signal.SIGTERM), daemon=True)
+    timer.start()
+    res = run_cli("deploy", "lab-tee", "--robot", "relay", "--plan", tee_plan, "--dry-run", "--duration",
+                  "120", "-o", out)
+    timer.join(5)
+    assert res.code == 143, res.err
+    assert "interrupted: motors stopped" in res.err and "Traceback" not in res.err
+    assert speeds["relay"] == (0.0, 0.0)
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "interrupted" and meta["deploy"]["rounds"] >= 20
+    for mate in ("ap", "scout"):
+        assert json.loads((out / "teammates" / mate / "run.json").read_text())["status"] == "interrupted"
