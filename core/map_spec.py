@@ -47,7 +47,10 @@ class PolygonMapSpec(_Strict):
 class GridMapSpec(_Strict):
     """A ROS map_server occupancy grid YAML (plus optional name, note and locations)."""
 
-    image: str = Field(min_length=1, max_length=4096, description="PGM or PNG file, relative to this YAML.")
+    image: str = Field(
+        min_length=1, max_length=4096, pattern=r"^[^\x00-\x1f\x7f]+$",
+        description="PGM or PNG file, relative to this YAML.",
+    )
     resolution: float = Field(ge=0.001, le=100.0, description="Metres per pixel.")
     origin: tuple[Coordinate, Coordinate, float] = Field(description="[x, y, yaw] of the lower-left pixel.")
     negate: bool = False

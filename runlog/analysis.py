@@ -24,6 +24,7 @@ DISTANCE_BIN = 0.5  # m, bins of distance travelled for rate-vs-distance profile
 RATE_TOL = 1e-3  # recomputed and stored rate statistics may differ by the CSV's rounding
 TIME_TOL = 1e-6  # s, likewise for time below a_min (plus the samples within ROUNDING of a_min)
 ROUNDING = 1e-4  # the CSV's rates are rounded to 5 decimals
+MAX_BINS = 100_000  # distance bins of a profile at most (50 km at DISTANCE_BIN)
 
 
 @dataclass
@@ -216,10 +217,12 @@ def rate_by_distance(
 
     Each trial's post-warm-up samples are averaged in distance bins, weighted by the time
     each sample stands for; the profile is the mean and sd over trials of those bin means,
-    where at least ``min_share`` of the trials reach the bin.
+    where at least ``min_share`` of the trials reach the bin. Bins are widened so that there
+    are at most :data:`MAX_BINS` of them.
     """
     dists = [metrics.cumulative_distance(t.positions[:, t.task_index]) for t in trials]
     top = max((float(d[-1]) for d in dists), default=0.0)
+    bin_width = max(bin_width, top / MAX_BINS)  # a log of absurd jumps gets coarser bins, not 3 TiB
     edges = np.arange(0.0, top + bin_width, bin_width)
     if len(edges) < 2:
         edges = np.array([0.0, bin_width])

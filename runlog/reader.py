@@ -8,6 +8,7 @@ A run directory is either a simulate output (``DIR/SYSTEM/trial-NN/``) or one tr
 from __future__ import annotations
 
 import csv
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +26,13 @@ from commsnav.runlog.writer import BASE_COLUMNS, ROUTE_COLUMNS
 TRIAL_DIR = re.compile(r"trial-\d+$")
 NUMERIC = ("t", "x", "y", "waypoint", "speed", "stalled", "failed")
 DEFAULT_WINDOW = 2.0
+COORDINATE_LIMIT = 1.0e5  # m, as in the mission schema
+# the range of every numeric column that a report computes with
+RANGES = {
+    "t": (0.0, 1.0e7), "x": (-COORDINATE_LIMIT, COORDINATE_LIMIT), "y": (-COORDINATE_LIMIT, COORDINATE_LIMIT),
+    "waypoint": (0.0, 1.0e7), "speed": (0.0, 1.0e3), "stalled": (0.0, 1.0), "failed": (0.0, 1.0),
+    "rate": (0.0, 1.0e3),
+}
 
 
 @dataclass(frozen=True)
@@ -259,11 +267,15 @@ def _read_log(path: Path, ids: tuple[str, ...], labels: tuple[str, ...]) -> dict
     if len(back):
         i = int(back[0]) + 1
         raise DataError(path, 2 + i * n, f"time goes backwards or repeats: t={t[i, 0]} after {t[i - 1, 0]}")
-    for name in flow_cols + ["x", "y", "t"]:
-        nonfinite = np.flatnonzero(~np.isfinite(cols[name]))
-        if len(nonfinite):
-            i = int(nonfinite[0])
-            raise DataError(path, i + 2, f"column '{name}': {rows[i][header.index(name)]!r} is not finite")
+    for name in flow_cols + list(NUMERIC):
+        lo, hi = RANGES.get(name, (-math.inf, math.inf))
+        if name.startswith("rate_"):
+            lo, hi = RANGES["rate"]
+        bad = np.flatnonzero(~(np.isfinite(cols[name]) & (cols[name] >= lo) & (cols[name] <= hi)))
+        if len(bad):
+            i = int(bad[0])
+            within = f"a finite number in [{lo:g}, {hi:g}]" if math.isfinite(lo) else "finite"
+            raise DataError(path, i + 2, f"column '{name}': {rows[i][header.index(name)]!r} is not {within}")
     return cols
 
 

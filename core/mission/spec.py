@@ -233,7 +233,10 @@ class MissionSpec(_Strict):
 
     name: str = Field(min_length=1, max_length=100, pattern=NAME_PATTERN)
     description: str = Field(default="", max_length=2000)
-    map: str = Field(min_length=1, max_length=4096, description="Map file, relative to the mission file.")
+    map: str = Field(
+        min_length=1, max_length=4096, pattern=NAME_PATTERN,
+        description="Map file, relative to the mission file.",
+    )
     robots: list[RobotSpec] = Field(min_length=2, max_length=MAX_ROBOTS)
     flows: list[FlowSpec] = Field(min_length=1, max_length=MAX_FLOWS)
     task: TaskSpec

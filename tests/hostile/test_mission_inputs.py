@@ -246,3 +246,12 @@ def test_every_number_of_the_schema_is_bounded_and_documented():
     assert not unbounded, unbounded
     assert not undocumented, undocumented
     assert MissionSpec.model_config.get("allow_inf_nan") is False
+
+
+# found by the fuzz harness
+def test_a_nul_byte_in_the_map_or_image_path(run_cli, tmp_path):
+    mission = mission_data()
+    mission["map"] = "maps/\x00x.yaml"
+    _bad(run_cli, write_mission(tmp_path / "m.yaml", mission), "map", "one line of text")
+    path, _ = _grid(tmp_path, image="a\x00.pgm")
+    _bad(run_cli, path, "image", "one line of text")

@@ -226,3 +226,16 @@ $COMMSNAV show lab-tee -o ro/m.png > /dev/null 2> show.err; echo $? > show.rc
         assert (tmp_path / f"{name}.rc").read_text().strip() == "2", name
         err = (tmp_path / f"{name}.err").read_text()
         assert "Read-only file system" in err and "ro/" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize(("column", "value"), [("x", "99999999999"), ("y", "-1e6"), ("waypoint", "1e300"),
+                                               ("speed", "nan"), ("stalled", "7")])
+def test_log_values_out_of_range(run_cli, run_copy, tmp_path, column, value):  # found by the fuzz harness
+    log = run_copy / "hybrid" / "trial-00" / "log.csv"
+    lines = log.read_text().splitlines(keepends=True)
+    header = lines[0].strip().split(",")
+    cells = lines[5].rstrip("\n").split(",")
+    cells[header.index(column)] = value
+    lines[5] = ",".join(cells) + "\n"
+    log.write_text("".join(lines))
+    _refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "log.csv:6", f"column '{column}'")
