@@ -30,7 +30,7 @@ from commsnav.deploy.hardware import EmulatedTeam, HardwareOptions, TeamRun, ope
 from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import MonotonicClock, ScaledClock
 from commsnav.runlog.plans import read_plan
-from commsnav.runlog.rundir import prepare_run_dir
+from commsnav.runlog.rundir import check_run_dir, prepare_run_dir
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
@@ -115,8 +115,9 @@ def deploy(
         _bad("a deploy needs --plan plan.json: every robot of the team must run the same plan")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out = output or Path("runs") / safeio.safe_name(f"deploy-{loaded.name}-{robot}-{stamp}")
-    prepare_run_dir(out, overwrite)
+    check_run_dir(out, overwrite)
     plan = read_plan(plan_file, loaded, ignore_digest) if plan_file is not None else _plan(loaded)
+    prepare_run_dir(out, overwrite)
     seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     if dry_run:
         status, agent = _dry_run(loaded, plan, robot, out, seconds, pose, heading, wires, loss, time_scale)

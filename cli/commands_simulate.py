@@ -22,7 +22,7 @@ from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS, MAX_STEPS
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.systems import SYSTEMS, SystemName
 from commsnav.runlog.plans import read_plan
-from commsnav.runlog.rundir import prepare_run_dir
+from commsnav.runlog.rundir import check_run_dir, prepare_run_dir
 from commsnav.runlog.trials import TrialJob
 
 MissionArg = Annotated[
@@ -84,11 +84,12 @@ def simulate(
                         f"{MAX_STEPS:.0e}")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     root = output or Path("runs") / safeio.safe_name(f"{loaded.name}-{stamp}", f"run-{stamp}")
-    prepare_run_dir(root, overwrite)  # before planning: a refused directory costs nothing
+    check_run_dir(root, overwrite)  # before planning: a refused directory costs nothing
     if plan_file is not None:
         plan = read_plan(plan_file, loaded, ignore_digest)
     else:
         plan = _plan(loaded, seed, show=not as_json)
+    prepare_run_dir(root, overwrite)  # the old run goes only once the new one can start
     plan_json = plan.model_dump_json()
     common.write_text(root / "plan.json", json.dumps(plan.to_dict(), indent=1) + "\n")
     systems: tuple[SystemName, ...] = SYSTEMS if system == "all" else (system,)

@@ -48,27 +48,41 @@ def run_parts(directory: Path) -> list[Path]:
     return parts
 
 
-def prepare_run_dir(directory: Path, overwrite: bool) -> Path:
-    """Make ``directory`` ready for a new run.
+def check_run_dir(directory: Path, overwrite: bool) -> list[Path]:
+    """Raise unless a new run may be written to ``directory``; the old run's parts to clear.
+
+    Called before the long work (planning), so a refused directory costs nothing; nothing is
+    removed yet (see :func:`prepare_run_dir`).
 
     Raises:
-        DataError: it is not a directory, it holds a run and ``overwrite`` is False, or it
-            cannot be created or cleared.
+        DataError: it is not a directory, lies under something that is not one, or holds a
+            run and ``overwrite`` is False.
     """
     directory = Path(directory)
     if os.path.lexists(directory) and not directory.is_dir():
         raise DataError(directory, 0, "exists and is not a directory (give a directory for the run)")
+    safeio.check_target(directory / "run.json")
     parts = run_parts(directory) if directory.is_dir() else []
+    if parts and not overwrite:
+        shown = ", ".join(str(p.relative_to(directory)) for p in parts[:4])
+        more = f" and {len(parts) - 4} more" if len(parts) > 4 else ""
+        raise DataError(
+            directory, 0,
+            f"holds a run already ({shown}{more}): choose another -o, or pass --overwrite to replace it",
+        )
+    return parts
+
+
+def prepare_run_dir(directory: Path, overwrite: bool) -> Path:
+    """Make ``directory`` ready for a new run: checked, the old run cleared (with overwrite).
+
+    Raises:
+        DataError: see :func:`check_run_dir`; or it cannot be created or cleared.
+    """
+    parts = check_run_dir(directory, overwrite)
     if parts:
-        if not overwrite:
-            shown = ", ".join(str(p.relative_to(directory)) for p in parts[:4])
-            more = f" and {len(parts) - 4} more" if len(parts) > 4 else ""
-            raise DataError(
-                directory, 0,
-                f"holds a run already ({shown}{more}): choose another -o, or pass --overwrite to replace it",
-            )
-        clear_run(directory, parts)
-    return safeio.make_dirs(directory)
+        clear_run(Path(directory), parts)
+    return safeio.make_dirs(Path(directory))
 
 
 def clear_run(directory: Path, parts: list[Path] | None = None) -> None:

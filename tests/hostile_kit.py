@@ -83,3 +83,81 @@ def in_namespace(script: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "COMMSNAV": str(wrapper)}
     return subprocess.run(["unshare", "-rm", "sh", "-c", script], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=120)
+
+
+def refused(res, *words: str) -> str:
+    """Check a CLI result is exit 2 with one clean message holding ``words``; return it."""
+    assert res.code == 2, (res.code, res.out, res.err)
+    assert "Traceback" not in res.err and "internal error" not in res.err
+    flat = " ".join(res.err.split())
+    for word in words:
+        assert word in flat, flat
+    return flat
+
+
+SPECIAL_KINDS = ("/dev/zero", "/dev/null", "/dev/full", "/proc/self/environ", "FIFO", "DIR", "MISSING",
+                 "LINK_TO_ZERO", "/", "x" * 5000)
+
+
+def special_path(kind: str, sandbox: Path) -> str:
+    """A hostile path (one of :data:`SPECIAL_KINDS`) made real in ``sandbox``."""
+    if kind == "FIFO":
+        fifo = sandbox / "fifo"
+        if not fifo.exists():
+            os.mkfifo(fifo)
+        return str(fifo)
+    if kind == "DIR":
+        return str(sandbox)
+    if kind == "MISSING":
+        return str(sandbox / "missing" / "file")
+    if kind == "LINK_TO_ZERO":
+        link = sandbox / "zero-link"
+        if not link.is_symlink():
+            link.symlink_to("/dev/zero")
+        return str(link)
+    return kind
+
+
+def document_paths(node, prefix=()):
+    """Every key path of a JSON-like document (the first 6 items of each list)."""
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from document_paths(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node[:6]):
+            yield from document_paths(v, prefix + (i,))
+
+
+def mutate(draw, base, junk, max_changes: int = 3):
+    """A copy of ``base`` with 1..max_changes values replaced, deleted, renamed or added.
+
+    ``draw`` is Hypothesis' draw function (call it from a ``@st.composite`` strategy).
+    """
+    import copy
+
+    from hypothesis import strategies as st
+
+    doc = copy.deepcopy(base)
+    paths = [p for p in document_paths(doc) if p]
+    for _ in range(draw(st.integers(1, max_changes))):
+        path = draw(st.sampled_from(paths))
+        parent = doc
+        try:
+            for key in path[:-1]:
+                parent = parent[key]
+            last = path[-1]
+            op = draw(st.sampled_from(["replace", "replace", "delete", "rename", "add"]))
+            if op == "replace":
+                parent[last] = draw(junk)
+            elif op == "delete":
+                del parent[last]
+            elif op == "rename" and isinstance(parent, dict):
+                parent[str(last) + draw(st.text(min_size=1, max_size=2))] = parent.pop(last)
+            elif op == "add" and isinstance(parent, dict):
+                parent[draw(st.text(min_size=1, max_size=6))] = draw(junk)
+            elif op == "add" and isinstance(parent, list):
+                parent.append(draw(junk))
+        except (KeyError, IndexError, TypeError):
+            continue
+    return doc

@@ -1,6 +1,5 @@
 """Random mutations of valid missions never produce anything but a clean MissionError."""
 
-import copy
 from pathlib import Path
 
 import yaml
@@ -10,6 +9,7 @@ from hypothesis import strategies as st
 from commsnav.core.errors import MissionError
 from commsnav.core.mission.loader import load_mission
 from helpers import DATA, ROOT
+from hostile_kit import mutate
 
 BASE = yaml.safe_load((DATA / "good-small.yaml").read_text())
 BASE["map"] = str(ROOT / "maps" / "levine-grw.yaml")
@@ -20,39 +20,9 @@ JUNK = st.one_of(
 )
 
 
-def _paths(node, prefix=()):
-    yield prefix
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, prefix + (k,))
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            yield from _paths(v, prefix + (i,))
-
-
-ALL_PATHS = [p for p in _paths(BASE) if p]
-
-
 @st.composite
 def mutated(draw):
-    doc = copy.deepcopy(BASE)
-    for _ in range(draw(st.integers(1, 3))):
-        path = draw(st.sampled_from(ALL_PATHS))
-        parent = doc
-        try:
-            for key in path[:-1]:
-                parent = parent[key]
-            last = path[-1]
-            op = draw(st.sampled_from(["replace", "delete", "rename"]))
-            if op == "replace":
-                parent[last] = draw(JUNK)
-            elif op == "delete":
-                del parent[last]
-            elif isinstance(parent, dict):
-                parent[str(last) + draw(st.text(min_size=1, max_size=2))] = parent.pop(last)
-        except (KeyError, IndexError, TypeError):
-            continue
-    return doc
+    return mutate(draw, BASE, JUNK)
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

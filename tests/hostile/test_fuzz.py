@@ -10,7 +10,6 @@ N random examples per target instead (see docs/testing.md, "Fuzzing").
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import os
@@ -25,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from helpers import ROOT
-from hostile_kit import MAP, mission_data
+from hostile_kit import MAP, SPECIAL_KINDS, mission_data, mutate, special_path
 
 SECONDS = 30.0  # per example, from the command's start
 EXAMPLES = int(os.environ.get("COMMSNAV_FUZZ_EXAMPLES", "0"))
@@ -67,65 +66,13 @@ JUNK = st.one_of(
     st.none(), st.booleans(), NUMBERS, HOSTILE_NAMES, st.text(max_size=10),
     st.lists(NUMBERS, max_size=4), st.dictionaries(st.text(max_size=4), NUMBERS, max_size=3),
 )
-SPECIAL_PATHS = st.sampled_from(["/dev/zero", "/dev/null", "/dev/full", "/proc/self/environ", "FIFO",
-                                 "DIR", "MISSING", "LINK_TO_ZERO", "/", "x" * 5000])
-
-
-def special_path(kind: str, sandbox: Path) -> str:
-    """A hostile path made real in the sandbox."""
-    if kind == "FIFO":
-        fifo = sandbox / "fifo"
-        if not fifo.exists():
-            os.mkfifo(fifo)
-        return str(fifo)
-    if kind == "DIR":
-        return str(sandbox)
-    if kind == "MISSING":
-        return str(sandbox / "missing" / "file")
-    if kind == "LINK_TO_ZERO":
-        link = sandbox / "zero-link"
-        if not link.is_symlink():
-            link.symlink_to("/dev/zero")
-        return str(link)
-    return kind
-
-
-def _paths(node, prefix=()):
-    yield prefix
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, prefix + (k,))
-    elif isinstance(node, list):
-        for i, v in enumerate(node[:6]):
-            yield from _paths(v, prefix + (i,))
+SPECIAL_PATHS = st.sampled_from(SPECIAL_KINDS)
 
 
 @st.composite
 def mutated(draw, base, max_changes=3):
     """A copy of a JSON-like document with a few values replaced, deleted, renamed or added."""
-    doc = copy.deepcopy(base)
-    paths = [p for p in _paths(doc) if p]
-    for _ in range(draw(st.integers(1, max_changes))):
-        path = draw(st.sampled_from(paths))
-        parent = doc
-        try:
-            for key in path[:-1]:
-                parent = parent[key]
-            last = path[-1]
-            op = draw(st.sampled_from(["replace", "replace", "delete", "rename", "add"]))
-            if op == "replace":
-                parent[last] = draw(JUNK)
-            elif op == "delete":
-                del parent[last]
-            elif op == "rename" and isinstance(parent, dict):
-                parent[str(last) + draw(st.text(min_size=1, max_size=2))] = parent.pop(last)
-            elif op == "add" and isinstance(parent, dict):
-                parent[draw(st.text(min_size=1, max_size=6))] = draw(JUNK)
-            elif op == "add" and isinstance(parent, list):
-                parent.append(draw(JUNK))
-        except (KeyError, IndexError, TypeError):
-            continue
-    return doc
+    return mutate(draw, base, JUNK, max_changes)
 
 
 def _yaml_text(doc) -> str:
@@ -201,7 +148,7 @@ def sandboxes(tmp_path_factory):
 MISSION = mission_data()
 
 
-@fuzz_settings(60)
+@fuzz_settings(120)
 @given(doc=mutated(MISSION), data=st.data())
 def test_fuzz_missions(run_cli, sandboxes, doc, data):
     sandbox = sandboxes()
@@ -237,7 +184,7 @@ def pgm_bytes(draw) -> bytes:
     return PGM
 
 
-@fuzz_settings(30)
+@fuzz_settings(60)
 @given(grid=mutated(GRID, 2), image=pgm_bytes(), data=st.data())
 def test_fuzz_grid_maps(run_cli, sandboxes, grid, image, data):
     sandbox = sandboxes()
@@ -267,7 +214,7 @@ def plan_text(draw, plan):
     return draw(text_damage(text))
 
 
-@fuzz_settings(40)
+@fuzz_settings(80)
 @given(data=st.data())
 def test_fuzz_plans(run_cli, sandboxes, good_plan, data):
     sandbox = sandboxes()
@@ -313,7 +260,7 @@ def csv_damage(draw, text: str) -> str:
     return "".join(lines)
 
 
-@fuzz_settings(20)
+@fuzz_settings(40)
 @given(data=st.data())
 def test_fuzz_run_directories(run_cli, sandboxes, good_run, data):
     sandbox = sandboxes()
@@ -337,7 +284,7 @@ def test_fuzz_run_directories(run_cli, sandboxes, good_run, data):
         kind = data.draw(SPECIAL_PATHS)
         if kind == "FIFO":
             os.mkfifo(victim)
-        elif kind not in ("MISSING",):
+        elif kind not in ("MISSING", "x" * 5000):  # a link's target is at most PATH_MAX
             victim.symlink_to(special_path(kind, sandbox))
     animate = ["--animate"] if data.draw(st.integers(0, 4)) == 0 else []
     run_hostile(run_cli, sandbox, "report", run, "-o", sandbox / "out", "--json", *animate)
@@ -347,7 +294,7 @@ OPTION_VALUES = st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1e308", "1e-9
                                  "x", "", "1", "0.5"])
 
 
-@fuzz_settings(30)
+@fuzz_settings(60)
 @given(data=st.data())
 def test_fuzz_options(run_cli, sandboxes, good_plan, data):
     sandbox = sandboxes()

@@ -10,7 +10,7 @@ import yaml
 
 from commsnav.core.mission import MissionSpec
 from helpers import ROOT
-from hostile_kit import MAP, mission_data, write_mission
+from hostile_kit import MAP, mission_data, special_path, write_mission
 
 
 def _bad(run_cli, path, key, *words):
@@ -132,13 +132,9 @@ def test_huge_mission_file(run_cli, tmp_path):
     _bad(run_cli, path, "m.yaml", "too large")
 
 
-@pytest.mark.parametrize("special", ["fifo", "/dev/zero", "/proc/self/environ", "dir"])
+@pytest.mark.parametrize("special", ["FIFO", "/dev/zero", "/proc/self/environ", "DIR", "LINK_TO_ZERO"])
 def test_mission_that_is_not_a_regular_file(run_cli, tmp_path, special):
-    if special == "fifo":
-        os.mkfifo(tmp_path / "fifo")
-        special = tmp_path / "fifo"
-    elif special == "dir":
-        special = tmp_path
+    special = special_path(special, tmp_path)
     _bad(run_cli, special, str(special))
 
 

@@ -10,16 +10,7 @@ import stat
 import pytest
 
 from commsnav.core import safeio
-from hostile_kit import in_namespace, needs_unshare, stuck_mission
-
-
-def _refused(res, *words):
-    assert res.code == 2, (res.code, res.out, res.err)
-    assert "Traceback" not in res.err and "internal error" not in res.err
-    flat = " ".join(res.err.split())
-    for word in words:
-        assert word in flat, flat
-    return flat
+from hostile_kit import in_namespace, needs_unshare, refused, stuck_mission
 
 
 def _tree(root):
@@ -30,19 +21,19 @@ def _tree(root):
 def test_output_that_is_a_directory(run_cli, tmp_path, command):
     (tmp_path / "out").mkdir()
     before = _tree(tmp_path)
-    _refused(run_cli(*command, "-o", tmp_path / "out"), "is a directory")
+    refused(run_cli(*command, "-o", tmp_path / "out"), "is a directory")
     assert _tree(tmp_path) == before  # show used to write out.png beside it
 
 
 @pytest.mark.parametrize("command", [["plan", "lab-tee"], ["show", "lab-tee"], ["schema"]])
 def test_output_under_a_regular_file(run_cli, tmp_path, command):
     (tmp_path / "file").write_text("x")
-    _refused(run_cli(*command, "-o", tmp_path / "file" / "out"), "is not a directory")
+    refused(run_cli(*command, "-o", tmp_path / "file" / "out"), "is not a directory")
 
 
 @pytest.mark.parametrize("target", ["/dev/full", "/dev/null", "/proc/self/plan.json", "/sys/plan.json"])
 def test_output_in_kernel_pseudo_file_systems(run_cli, target):
-    _refused(run_cli("plan", "lab-tee", "-o", target), target)
+    refused(run_cli("plan", "lab-tee", "-o", target), target)
 
 
 def test_show_writes_exactly_the_name_given(run_cli, tmp_path):
@@ -56,7 +47,7 @@ def test_a_run_directory_is_never_mixed_or_appended_to(run_cli, tmp_path, tee_pl
     out = tmp_path / "run"
     args = ["simulate", "lab-tee", "--plan", tee_plan, "--duration", "2", "-o", out, "--json"]
     assert run_cli(*args, "--trials", "2").code == 0
-    _refused(run_cli(*args), "holds a run already", "--overwrite")
+    refused(run_cli(*args), "holds a run already", "--overwrite")
     assert run_cli(*args, "--overwrite").code == 0
     trial = ["trial-00", "trial-00/log.csv", "trial-00/routes.csv", "trial-00/run.json"]
     assert _tree(out / "hybrid") == trial
@@ -67,14 +58,14 @@ def test_a_run_directory_is_never_mixed_or_appended_to(run_cli, tmp_path, tee_pl
 
 def test_a_run_into_a_file(run_cli, tmp_path, tee_plan):
     (tmp_path / "file").write_text("x")
-    _refused(run_cli("simulate", "lab-tee", "--plan", tee_plan, "-o", tmp_path / "file"), "not a directory")
+    refused(run_cli("simulate", "lab-tee", "--plan", tee_plan, "-o", tmp_path / "file"), "not a directory")
 
 
 def test_deploy_refuses_a_directory_with_a_log(run_cli, tmp_path, tee_plan):
     args = ["deploy", "lab-tee", "--robot", "relay", "--plan", tee_plan, "--dry-run", "--duration", "0.5",
             "--time-scale", "5", "-o", tmp_path / "d"]
     assert run_cli(*args).code == 0
-    _refused(run_cli(*args), "holds a run already")
+    refused(run_cli(*args), "holds a run already")
     assert run_cli(*args, "--overwrite").code == 0
 
 
@@ -102,7 +93,7 @@ def _meta_edit(run_copy, edit):
 ])
 def test_run_json_fields_of_the_wrong_type(run_cli, run_copy, tmp_path, edit, key):
     _meta_edit(run_copy, edit)
-    _refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "run.json", key)
+    refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "run.json", key)
 
 
 @pytest.mark.parametrize("special", ["/dev/zero", "fifo"])
@@ -124,7 +115,7 @@ def test_log_csv_that_is_a_device(run_cli, run_copy, tmp_path, special):
         os.mkfifo(log)
     else:
         log.symlink_to(special)
-    _refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "log.csv", "not a regular file")
+    refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "log.csv", "not a regular file")
 
 
 def test_names_from_run_json_never_leave_the_report_directory(run_cli, run_copy, tmp_path):
@@ -238,4 +229,14 @@ def test_log_values_out_of_range(run_cli, run_copy, tmp_path, column, value):  #
     cells[header.index(column)] = value
     lines[5] = ",".join(cells) + "\n"
     log.write_text("".join(lines))
-    _refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "log.csv:6", f"column '{column}'")
+    refused(run_cli("report", run_copy, "-o", tmp_path / "report"), "log.csv:6", f"column '{column}'")
+
+
+def test_overwrite_keeps_the_old_run_when_the_new_one_cannot_start(run_cli, tmp_path, tee_plan):
+    out = tmp_path / "run"
+    args = ["simulate", "lab-tee", "--duration", "2", "-o", out, "--json", "--overwrite"]
+    assert run_cli(*args, "--plan", tee_plan).code == 0
+    before = _tree(out)
+    (tmp_path / "bad.json").write_text("{}")
+    refused(run_cli(*args, "--plan", tmp_path / "bad.json"), "bad.json")
+    assert _tree(out) == before

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
-from hostile_kit import mission_data, write_mission
+from hostile_kit import mission_data, refused, special_path, write_mission
 
 
 def _use(run_cli, tmp_path, plan, *extra, mission="lab-tee", command="simulate"):
@@ -15,15 +14,6 @@ def _use(run_cli, tmp_path, plan, *extra, mission="lab-tee", command="simulate")
     if command == "deploy":
         args = ["--robot", "scout", "--dry-run", *args]
     return run_cli(command, mission, *args)
-
-
-def _refused(res, *words):
-    assert res.code == 2, (res.code, res.out, res.err)
-    assert "Traceback" not in res.err and "internal error" not in res.err
-    flat = " ".join(res.err.split())
-    for word in words:
-        assert word in flat, flat
-    return flat
 
 
 def _edited(tee_plan, tmp_path, edit):
@@ -46,7 +36,7 @@ def test_the_plan_of_this_mission_is_accepted(run_cli, tmp_path, tee_plan):
 
 def test_another_digest_is_refused_and_accepted_on_request(run_cli, tmp_path, tee_plan):
     other = write_mission(tmp_path / "other.yaml", description="same robots, another file")
-    _refused(_use(run_cli, tmp_path, tee_plan, mission=other), "digest", "--ignore-digest")
+    refused(_use(run_cli, tmp_path, tee_plan, mission=other), "digest", "--ignore-digest")
     assert _use(run_cli, tmp_path, tee_plan, "--ignore-digest", mission=other).code == 0
 
 
@@ -61,7 +51,7 @@ def test_with_ignore_digest_every_field_that_matters_is_compared(run_cli, tmp_pa
     data = mission_data()
     change(data)
     other = write_mission(tmp_path / "other.yaml", data)
-    _refused(_use(run_cli, tmp_path, tee_plan, "--ignore-digest", mission=other), "does not fit", words)
+    refused(_use(run_cli, tmp_path, tee_plan, "--ignore-digest", mission=other), "does not fit", words)
 
 
 def _move(w, i, xy):
@@ -90,31 +80,27 @@ def _huddle(data):
     (lambda d: d["times"].__setitem__(-1, 1e308), "times must start at 0 and increase"),
     (lambda d: d["times"].__setitem__(3, d["times"][2]), "increase"),
 ])
-def test_unsound_plans_are_refused(run_cli, tmp_path, tee_plan, edit, words):
+def test_unsound_plans_arerefused(run_cli, tmp_path, tee_plan, edit, words):
     path = _edited(tee_plan, tmp_path, edit)
-    _refused(_use(run_cli, tmp_path, path), "edited.json", words)
+    refused(_use(run_cli, tmp_path, path), "edited.json", words)
 
 
 def test_unsound_plans_are_refused_by_deploy_too(run_cli, tmp_path, tee_plan):
     path = _edited(tee_plan, tmp_path, _move(5, 2, [4.0, 4.5]))
-    _refused(_use(run_cli, tmp_path, path, command="deploy"), "not in free space")
+    refused(_use(run_cli, tmp_path, path, command="deploy"), "not in free space")
 
 
 def test_nan_in_a_plan_is_not_json(run_cli, tmp_path, tee_plan):
     text = tee_plan.read_text().replace('"times": [\n  0.0', '"times": [\n  NaN', 1)
     path = tmp_path / "nan.json"
     path.write_text(text.replace("0.0,", "NaN,", 1))
-    _refused(_use(run_cli, tmp_path, path), "nan.json", "not valid JSON")
+    refused(_use(run_cli, tmp_path, path), "nan.json", "not valid JSON")
 
 
-@pytest.mark.parametrize("special", ["/dev/zero", "/dev/null", "fifo", "dir", "/proc/self/status"])
+@pytest.mark.parametrize("special", ["/dev/zero", "/dev/null", "FIFO", "DIR", "/proc/self/status"])
 def test_plan_that_is_not_a_regular_file(run_cli, tmp_path, special):
-    if special == "fifo":
-        os.mkfifo(tmp_path / "fifo")
-        special = tmp_path / "fifo"
-    elif special == "dir":
-        special = tmp_path
-    _refused(_use(run_cli, tmp_path, special), str(special))
+    special = special_path(special, tmp_path)
+    refused(_use(run_cli, tmp_path, special), str(special))
 
 
 @pytest.mark.parametrize("edit", [
@@ -122,4 +108,4 @@ def test_plan_that_is_not_a_regular_file(run_cli, tmp_path, special):
     lambda d: d.pop("alpha"), lambda d: d["robots"].pop(),
 ])
 def test_plans_of_the_wrong_shape(run_cli, tmp_path, tee_plan, edit):
-    _refused(_use(run_cli, tmp_path, _edited(tee_plan, tmp_path, edit)), "edited.json")
+    refused(_use(run_cli, tmp_path, _edited(tee_plan, tmp_path, edit)), "edited.json")
