@@ -43,11 +43,14 @@ def bundled_missions() -> list[str]:
 def resolve_mission(name_or_path: str | Path) -> Path:
     """A mission path from a path or a bundled mission's name."""
     path = Path(name_or_path)
-    if path.exists() or path.is_symlink() or path.parent != Path("."):
-        return path  # a path: read_regular says what is wrong with it
     stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
-    if str(path) in (stem, stem + ".yaml") and stem in bundled_missions():
+    bundled = str(path) in (stem, stem + ".yaml") and stem in bundled_missions()
+    if path.is_file() or ((path.exists() or path.is_symlink()) and not (bundled and path.is_dir())):
+        return path  # a path (a FIFO, a device ...: read_regular says what is wrong with it)
+    if bundled:
         return Path(str(resources.files(BUNDLED_MISSIONS).joinpath(stem + ".yaml")))
+    if path.parent != Path("."):
+        return path  # a missing file in some directory: "file not found"
     hint = suggest(stem, bundled_missions())
     raise MissionError(
         path,
