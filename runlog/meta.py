@@ -93,6 +93,11 @@ class RunMeta(_Open):
             raise ValueError("flow labels are not unique")
         if self.final_formation is not None and len(self.final_formation) != len(ids):
             raise ValueError("final_formation must have one [x, y] per robot")
+        n, k = len(ids), len(labels)
+        alpha = self.final_alpha
+        if alpha is not None and (len(alpha) != n or any(len(row) != n for row in alpha)
+                                  or any(len(cell) != k for row in alpha for cell in row)):
+            raise ValueError(f"final_alpha must have shape (N={n}, N={n}, K={k}): robots x robots x flows")
         return self
 
 

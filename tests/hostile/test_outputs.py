@@ -89,6 +89,8 @@ def _meta_edit(run_copy, edit):
     (lambda m: m["outcome"].update(collisions="many"), "outcome.collisions"),
     (lambda m: m["outcome"].update(flows="none"), "outcome.flows"),
     (lambda m: m.update(final_formation=[[0, 0]]), "final_formation must have one [x, y] per robot"),
+    (lambda m: m.update(final_alpha=[[[0.1]] * 3] * 2), "final_alpha must have shape"),  # found by fuzzing
+    (lambda m: m["final_alpha"][0].__setitem__(1, [0.1, 0.2]), "final_alpha must have shape"),
     (lambda m: m.update(mission_file=["/dev/zero"]), "mission_file"),
 ])
 def test_run_json_fields_of_the_wrong_type(run_cli, run_copy, tmp_path, edit, key):
