@@ -130,7 +130,7 @@ def document_paths(node, prefix=()):
 
 
 def mutate(draw, base, junk, max_changes: int = 3):
-    """A copy of ``base`` with 1..max_changes values replaced, deleted, renamed or added.
+    """A copy of ``base`` with 1..max_changes values replaced, nudged, deleted, renamed or added.
 
     ``draw`` is Hypothesis' draw function (call it from a ``@st.composite`` strategy).
     """
@@ -147,8 +147,12 @@ def mutate(draw, base, junk, max_changes: int = 3):
             for key in path[:-1]:
                 parent = parent[key]
             last = path[-1]
-            op = draw(st.sampled_from(["replace", "replace", "delete", "rename", "add"]))
-            if op == "replace":
+            op = draw(st.sampled_from(["replace", "replace", "nudge", "nudge", "delete", "rename", "add"]))
+            value = parent[last]
+            if op == "nudge" and isinstance(value, int | float) and not isinstance(value, bool):
+                # a plausible value: the example gets past the schema, into the checks and the run
+                parent[last] = type(value)(value * draw(st.sampled_from([0.5, 0.9, 1.1, 1.5, 2, -1, 0])))
+            elif op in ("replace", "nudge"):
                 parent[last] = draw(junk)
             elif op == "delete":
                 del parent[last]
