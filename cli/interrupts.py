@@ -58,6 +58,11 @@ def _count(signum: int, quiet: bool = False) -> int:
     return len(_received)
 
 
+def record(signum: int) -> int:
+    """Count a signal that a command's own handler took (a third one ends the process)."""
+    return _count(signum)
+
+
 def _interrupt(signum: int) -> KeyboardInterrupt:
     return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 

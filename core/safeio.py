@@ -321,24 +321,44 @@ class RowFile:
     Args:
         path: the file to create.
         header: the first line(s), written at once.
+        resume: continue an existing file (a restarted robot agent) instead of refusing it:
+            it must be a regular file (never a link); an incomplete last line is cut off
+            first, and the header is not written again.
 
     Raises:
-        DataError: the file exists, or cannot be created or written.
+        DataError: the file exists (and not ``resume``), or cannot be created or written.
     """
 
-    def __init__(self, path: Path, header: str = "") -> None:
+    def __init__(self, path: Path, header: str = "", resume: bool = False) -> None:
         self.path = Path(path)
         _refuse_pseudo(self.path)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+        flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | (0 if resume else os.O_EXCL)
         try:
-            self._fd: int | None = os.open(self.path, flags, FILE_MODE)
+            self._fd: int | None = os.open(self.path, flags | os.O_NONBLOCK, FILE_MODE)
         except FileExistsError:
             raise DataError(self.path, 0, "exists already: a run log is never appended to") from None
         except OSError as exc:
             raise DataError(self.path, 0, f"cannot create: {_problem(exc)}") from None
-        self._mark = (0, -1)  # (bytes written, last batch number): one attribute, set at once
-        if header:
+        size = self._resume_at() if resume else 0
+        self._mark = (size, -1)  # (bytes written, last batch number): one attribute, set at once
+        if header and size == 0:
             self.write(header)
+
+    def _resume_at(self) -> int:
+        """Where an existing file's complete rows end (the file is cut there)."""
+        assert self._fd is not None
+        info = os.fstat(self._fd)
+        if not stat.S_ISREG(info.st_mode):
+            os.close(self._fd)
+            self._fd = None
+            raise DataError(self.path, 0, f"not a regular file ({_kind(info.st_mode)})")
+        size = info.st_size
+        if size:
+            tail = os.pread(self._fd, min(size, MiB), max(0, size - MiB))
+            end = tail.rfind(b"\n")
+            size = size - len(tail) + end + 1 if end >= 0 else (0 if size <= MiB else size)
+        self._cut(size)
+        return size
 
     @property
     def size(self) -> int:

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import time
 import traceback
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, PlanningError
+from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
@@ -66,13 +68,23 @@ def route_rows(tick: Tick, ids: tuple[str, ...], labels: tuple[str, ...]) -> lis
     ]
 
 
-def run_trial(job: TrialJob) -> dict[str, Any]:
-    """Run one trial, logging as it goes; returns run.json's content.
+class TrialLogSink(Protocol):
+    """Where a trial's rows go: a :class:`~commsnav.runlog.writer.RunLog`, or memory."""
 
-    A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) ends the trial early: what was
-    logged is kept and run.json says ``status: interrupted``. An error ends it too, with
-    ``status: failed`` and ``error`` (its type, message, the exit code it stands for and, for
-    a bug, the traceback) in run.json.
+    meta: dict[str, Any]
+
+    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = (),
+               batch: int | None = None) -> None:
+        """Take rows of log.csv and routes.csv (a batch number seen before: skip it)."""
+
+    def finish(self, status: str, outcome: dict[str, Any] | None = None, **extra: Any) -> None:
+        """Record how the run ended."""
+
+
+def run_trial(job: TrialJob) -> dict[str, Any]:
+    """Run one trial, logging as it goes into ``job.directory``; returns run.json's content.
+
+    See :func:`execute_trial` for how a trial ends (finished, interrupted, failed).
 
     Raises:
         CommsnavError: the mission or plan cannot be read, the trial directory cannot be
@@ -80,32 +92,52 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
+    log = RunLog(Path(job.directory), flow_labels(mission), trial_meta(mission, plan, job.system, job.trial,
+                                                                       job.seed))
+    return execute_trial(mission, plan, job.system, job.trial, job.seed, job.duration, log)
+
+
+def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int) -> dict[str, Any]:
+    """What run.json says about a trial before it runs."""
     labels = flow_labels(mission)
-    ids = mission.ids
-    roles = tuple(r.role for r in mission.spec.robots)
-    task = resolve_task(mission)
-    meta = {
+    return {
         "mission": mission.name, "mission_file": mission.source, "mission_digest": mission.digest,
-        "system": job.system,
-        "trial": job.trial, "seed": job.seed, "plan_digest": plan.mission.digest,
+        "system": system,
+        "trial": trial, "seed": seed, "plan_digest": plan.mission.digest,
         "flows": [
             {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min}
             for lab, f in zip(labels, mission.spec.flows, strict=True)
         ],
         "robots": [{"id": r.id, "role": r.role} for r in mission.spec.robots],
-        "task_robot": ids[task.robots[0]],
+        "task_robot": mission.ids[resolve_task(mission).robots[0]],
         "window": mission.spec.simulation.window,
     }
-    log = RunLog(Path(job.directory), labels, meta)
+
+
+def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int,
+                  duration: float | None, log: TrialLogSink) -> dict[str, Any]:
+    """Simulate one trial into ``log`` (rows appended as it goes); returns run.json's content.
+
+    A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) ends the trial early: what was
+    logged is kept and run.json says ``status: interrupted``. An error ends it too, with
+    ``status: failed`` and ``error`` (its type, message, the exit code it stands for and, for
+    a bug, the traceback) in run.json.
+
+    Raises:
+        CommsnavError: run.json cannot be written (naming the file; the last good one is kept).
+    """
+    labels = flow_labels(mission)
+    ids = mission.ids
+    roles = tuple(r.role for r in mission.spec.robots)
+    task = resolve_task(mission)
     recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
     error: dict[str, Any] | None = None
     try:
-        team = make_team(job.system, mission, WaypointSchedule.from_plan(plan))
-        result = run_to_end(simulate(mission, team, trial_seed(job.seed, job.trial), job.duration),
-                            recorder.on_tick)
+        team = make_team(system, mission, WaypointSchedule.from_plan(plan))
+        result = run_to_end(simulate(mission, team, trial_seed(seed, trial), duration), recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
@@ -179,7 +211,7 @@ class _Recorder:
     :attr:`last` is always the last tick of the log plus the batch: nothing lost or doubled.
     """
 
-    def __init__(self, log: RunLog, ids: tuple[str, ...], roles: tuple[str, ...],
+    def __init__(self, log: TrialLogSink, ids: tuple[str, ...], roles: tuple[str, ...],
                  labels: tuple[str, ...], task_robot: int) -> None:
         self.log, self.ids, self.roles, self.labels = log, ids, roles, labels
         self.task_robot = task_robot

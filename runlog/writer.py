@@ -47,8 +47,9 @@ def versions() -> dict[str, str]:
 class RunLog:
     """One run's directory: ``log.csv``, ``routes.csv`` and ``run.json``.
 
-    The CSVs are created new (a run log is never appended to: an existing one is an error)
-    and grow by whole rows, flushed as they come and fsynced every ``SYNC_EVERY`` writes, so
+    The CSVs are created new (an existing one is an error; ``resume`` continues it instead,
+    for a robot agent restarted into its own directory) and grow by whole rows,
+    flushed as they come and fsynced every ``SYNC_EVERY`` writes, so
     nothing written is lost when the process dies and a full disk never leaves half a row.
     ``run.json`` is replaced atomically each time it is written.
 
@@ -59,7 +60,8 @@ class RunLog:
 
     SYNC_EVERY = 20
 
-    def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any]) -> None:
+    def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any],
+                 resume: bool = False) -> None:
         self.directory = directory
         safeio.make_dirs(directory)
         self.csv_path = directory / "log.csv"
@@ -67,8 +69,8 @@ class RunLog:
         self.json_path = directory / "run.json"
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
         self._cols = columns(flow_labels)
-        self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]))
-        self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]))
+        self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]), resume)
+        self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]), resume)
         self._writes = 0
         self.write_meta()
 
