@@ -332,7 +332,8 @@ class RowFile:
     def __init__(self, path: Path, header: str = "", resume: bool = False) -> None:
         self.path = Path(path)
         _refuse_pseudo(self.path)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | (0 if resume else os.O_EXCL)
+        mode = os.O_RDWR if resume else os.O_WRONLY | os.O_EXCL  # resume reads the last row back
+        flags = mode | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
         try:
             self._fd: int | None = os.open(self.path, flags | os.O_NONBLOCK, FILE_MODE)
         except FileExistsError:

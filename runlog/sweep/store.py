@@ -19,10 +19,10 @@ runs the rest.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
+from commsnav.core import safeio
 from commsnav.core.errors import DataError
 from commsnav.core.sweep import Sweep, SweepPoint
 from commsnav.runlog.files import read_json, to_jsonable
@@ -34,10 +34,8 @@ PLAN_DONE = ("planned", "infeasible", "no_plan", "invalid")  # a point in one of
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write a file whole under a temporary name, then rename it into place."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    """Write a file whole, or leave the previous one (:func:`commsnav.core.safeio.atomic_write`)."""
+    safeio.atomic_write(path, data)
 
 
 def write_json(path: Path, value: Any) -> None:

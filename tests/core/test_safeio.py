@@ -101,3 +101,15 @@ def test_safe_names():
     assert safeio.safe_name("../../etc/passwd") == "etc-passwd"
     assert safeio.safe_name("...") == "unnamed" and safeio.safe_name("", "run") == "run"
     assert safeio.child(Path("/r"), "a/../b") == Path("/r/a-..-b")  # one component
+
+
+def test_a_resumed_row_file_continues_after_its_last_complete_row(tmp_path):
+    path = tmp_path / "radio.csv"
+    path.write_text("a,b\n1,2\n3,")  # a restarted agent: its last row was cut
+    rows = safeio.RowFile(path, "a,b\n", resume=True)
+    rows.write("5,6\n")
+    rows.close()
+    assert path.read_text() == "a,b\n1,2\n5,6\n"
+    (tmp_path / "link.csv").symlink_to(path)
+    with pytest.raises(DataError):
+        safeio.RowFile(tmp_path / "link.csv", "a,b\n", resume=True)
