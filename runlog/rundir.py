@@ -1,9 +1,11 @@
 """The output directory of a run: refuse to mix two runs in one, clear an old one when asked.
 
-``simulate -o DIR`` and ``deploy -o DIR`` write a fresh run. A directory that already holds a
-run (its plan.json, summary.json, a trial's log, a teammate's log) is refused unless the user
-passes ``--overwrite``; then the old run's files, and only those, are removed first. Logs
-are never appended to (:class:`commsnav.core.safeio.RowFile` refuses an existing file).
+``simulate -o DIR`` and a rehearsal (``deploy --dry-run -o DIR``) write a fresh run. A
+directory that already holds a run (its plan.json, summary.json, a trial's log, a robot's
+log) is refused unless the user passes ``--overwrite``; then the old run's files, and only
+those, are removed first. Their logs are never appended to
+(:class:`commsnav.core.safeio.RowFile` refuses an existing file); only a real robot's agent
+restarted into its own directory continues its log (docs/deploy.md).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from pathlib import Path
 from commsnav.core import safeio
 from commsnav.core.errors import DataError
 
-RUN_FILES = ("plan.json", "summary.json", "run.json", "log.csv", "routes.csv", "radio.csv")
+RUN_FILES = ("plan.json", "summary.json", "run.json", "log.csv", "routes.csv", "radio.csv", "flows.csv",
+             "team.csv")
+REHEARSAL_FILES = ("mission.key",)  # beside a rehearsal's ROBOT/ directories, with ROBOT.out
 TRIAL_DIR = re.compile(r"trial-\d+$")
 TEAMMATES = "teammates"
 
@@ -43,8 +47,13 @@ def run_parts(directory: Path) -> list[Path]:
             continue
         if sub.name == TEAMMATES:
             parts += [p for p in inner if any(os.path.lexists(p / n) for n in RUN_FILES)]
+        elif any(os.path.lexists(sub / n) for n in RUN_FILES):  # a rehearsal's ROBOT/ directory
+            parts.append(sub)
+            parts += [directory / f"{sub.name}.out"] if os.path.lexists(directory / f"{sub.name}.out") else []
         else:
             parts += [p for p in inner if TRIAL_DIR.match(p.name)]
+    if any(_is_dir(p) and p.parent == directory for p in parts):
+        parts += [directory / n for n in REHEARSAL_FILES if os.path.lexists(directory / n)]
     return parts
 
 
@@ -94,7 +103,8 @@ def clear_run(directory: Path, parts: list[Path] | None = None) -> None:
     for part in run_parts(directory) if parts is None else parts:
         if _is_dir(part):
             _remove_trial(part)
-            _rmdir_if_empty(part.parent)
+            if part.parent != directory:
+                _rmdir_if_empty(part.parent)
         else:
             _remove(part)
 

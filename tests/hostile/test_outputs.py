@@ -61,9 +61,9 @@ def test_a_run_into_a_file(run_cli, tmp_path, tee_plan):
     refused(run_cli("simulate", "lab-tee", "--plan", tee_plan, "-o", tmp_path / "file"), "not a directory")
 
 
-def test_deploy_refuses_a_directory_with_a_log(run_cli, tmp_path, tee_plan):
-    args = ["deploy", "lab-tee", "--robot", "relay", "--plan", tee_plan, "--dry-run", "--duration", "0.5",
-            "--time-scale", "5", "-o", tmp_path / "d"]
+def test_a_rehearsal_refuses_a_directory_with_a_run(run_cli, tmp_path, tee_plan):
+    args = ["deploy", "lab-tee", "--plan", tee_plan, "--dry-run", "--duration", "1", "--time-scale", "4",
+            "-o", tmp_path / "d"]
     assert run_cli(*args).code == 0
     refused(run_cli(*args), "holds a run already")
     assert run_cli(*args, "--overwrite").code == 0
@@ -106,7 +106,8 @@ def test_run_json_mission_file_pointing_at_a_device(run_cli, run_copy, tmp_path,
     _meta_edit(run_copy, lambda m: m.update(mission_file=special, mission="no-such-mission"))
     res = run_cli("report", run_copy, "-o", tmp_path / "report")
     assert res.code == 0, res.err
-    assert "mission not loaded" in res.err and "not a regular file" in res.err
+    flat = " ".join(res.err.split())
+    assert "mission not loaded" in flat and "not a regular file" in flat, flat
 
 
 @pytest.mark.parametrize("special", ["/dev/zero", "/dev/null", "fifo"])

@@ -6,7 +6,6 @@ import csv
 import json
 import os
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -106,29 +105,31 @@ def test_sigterm_to_the_parent_of_workers(tmp_path, tee_plan):
     _interrupt_workers(tmp_path, tee_plan, signal.SIGTERM)
 
 
-def test_sigterm_during_deploy_stops_the_motors_first(run_cli, tmp_path, tee_plan, monkeypatch):
-    from commsnav.deploy import hardware
+def test_sigterm_during_deploy_stops_the_motors_first(tmp_path, tee_plan):
+    from commsnav.drivers.keyfile import new_key
+    from commsnav.drivers.testbed.roboclaw import EmulatedRoboClaw
+    from commsnav.drivers.testbed.xbee import Air, EmulatedXBee
 
-    speeds: dict[str, tuple[float, float]] = {}
-    stop = hardware.EmulatedTeam.stop
-
-    def stop_and_look(team):  # what the emulated motors were told last, before they are stopped
-        speeds.update({robot: motors.speeds() for robot, motors in team.motors.items()})
-        stop(team)
-
-    monkeypatch.setattr(hardware.EmulatedTeam, "stop", stop_and_look)
-    out = tmp_path / "deploy"
-    log = out / "log.csv"
-    timer = threading.Thread(target=lambda: _wait_for(lambda: _rows_logged(log, 20))
-                             and os.kill(os.getpid(), signal.SIGTERM), daemon=True)
-    timer.start()
-    res = run_cli("deploy", "lab-tee", "--robot", "relay", "--plan", tee_plan, "--dry-run", "--duration",
-                  "120", "-o", out)
-    timer.join(5)
-    assert res.code == 143, res.err
-    assert "interrupted: motors stopped" in res.err and "Traceback" not in res.err
-    assert speeds["relay"] == (0.0, 0.0)
+    new_key(tmp_path / "mission.key")
+    out = tmp_path / "relay"
+    xbee = EmulatedXBee(Air(), 0x0013A200000000AD, "relay").start()
+    motors = EmulatedRoboClaw().start()
+    try:
+        proc = spawn("deploy", "lab-tee", "--robot", "relay", "--plan", tee_plan, "--radio", xbee.port,
+                     "--motors", motors.port, "--key", tmp_path / "mission.key", "--duration", "600",
+                     "-o", out)
+        moving = _wait_for(lambda: _rows_logged(out / "log.csv", 15) and motors.speeds() != (0.0, 0.0), 60)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert moving, err
+        stopped = motors.speeds()
+    finally:
+        xbee.stop()
+        motors.stop()
+    assert proc.returncode == 143, err
+    assert "interrupted: motors stopped" in err and "Traceback" not in err
+    assert stopped == (0.0, 0.0)  # the agent stopped the motors on its way out
     meta = json.loads((out / "run.json").read_text())
-    assert meta["status"] == "interrupted" and meta["deploy"]["rounds"] >= 20
-    for mate in ("ap", "scout"):
-        assert json.loads((out / "teammates" / mate / "run.json").read_text())["status"] == "interrupted"
+    assert meta["status"] == "interrupted" and meta["deploy"]["rounds"] >= 15
+    rows = list(csv.reader((out / "log.csv").read_text().splitlines()))
+    assert len(rows) == meta["deploy"]["rounds"] + 1 and all(len(r) == len(rows[0]) for r in rows)
