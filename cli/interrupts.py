@@ -8,7 +8,8 @@ with ``128 + signal``: 130 for SIGINT, 143 for SIGTERM.
 
 A command with its own loop (``deploy``) installs :func:`stop_on_signal` instead, which sets
 an event on the first signal so the loop ends after the round in progress. Worker processes
-install :func:`install_in_worker`.
+install :func:`install_in_worker`. A process forked from the command's (a library's worker
+pool) inherits the handlers but not their meaning: there a signal has its default action.
 """
 
 from __future__ import annotations
@@ -49,6 +50,18 @@ def _note(text: str) -> None:
         pass
 
 
+_owner: list[int] = []  # the process that installed the handlers (a forked child inherits them)
+
+
+def _not_ours(signum: int) -> bool:
+    """In a process forked from the one that installed the handlers: act as if there were none."""
+    if _owner and os.getpid() != _owner[-1]:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return True
+    return False
+
+
 def _count(signum: int, quiet: bool = False) -> int:
     _received.append(signum)
     if len(_received) >= FORCE_AFTER:
@@ -59,7 +72,12 @@ def _count(signum: int, quiet: bool = False) -> int:
 
 
 def record(signum: int) -> int:
-    """Count a signal that a command's own handler took (a third one ends the process)."""
+    """Count a signal that a command's own handler took (a third one ends the process).
+
+    In a process forked from the command's, the signal gets its default action instead.
+    """
+    if _not_ours(signum):
+        return 0
     return _count(signum)
 
 
@@ -68,6 +86,8 @@ def _interrupt(signum: int) -> KeyboardInterrupt:
 
 
 def _raise_first(signum: int, frame: FrameType | None) -> None:
+    if _not_ours(signum):
+        return
     n = _count(signum)
     if n == 1:
         raise _interrupt(signum)
@@ -75,6 +95,8 @@ def _raise_first(signum: int, frame: FrameType | None) -> None:
 
 
 def _raise_first_quietly(signum: int, frame: FrameType | None) -> None:
+    if _not_ours(signum):
+        return
     if _count(signum, quiet=True) == 1:
         raise _interrupt(signum)
 
@@ -82,12 +104,15 @@ def _raise_first_quietly(signum: int, frame: FrameType | None) -> None:
 def _install(handler: Callable[[int, FrameType | None], Any]) -> dict[int, Any]:
     if threading.current_thread() is not threading.main_thread():
         return {}
+    _owner.append(os.getpid())
     return {s: signal.signal(s, handler) for s in SIGNALS}
 
 
 def _restore(previous: dict[int, Any]) -> None:
     for s, h in previous.items():
         signal.signal(s, h)
+    if previous and _owner:
+        _owner.pop()
 
 
 @contextmanager
@@ -110,6 +135,8 @@ def stop_on_signal(stop: threading.Event) -> Iterator[None]:
     """
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
+        if _not_ours(signum):
+            return
         n = _count(signum)
         stop.set()
         if n == 2:
