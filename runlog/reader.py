@@ -8,6 +8,7 @@ A run directory is either a simulate output (``DIR/SYSTEM/trial-NN/``) or one tr
 from __future__ import annotations
 
 import csv
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,14 +16,23 @@ from typing import Any
 
 import numpy as np
 
+from commsnav.core import safeio
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.errors import DataError
 from commsnav.runlog.files import read_json
+from commsnav.runlog.meta import check_meta
 from commsnav.runlog.writer import BASE_COLUMNS, ROUTE_COLUMNS
 
 TRIAL_DIR = re.compile(r"trial-\d+$")
 NUMERIC = ("t", "x", "y", "waypoint", "speed", "stalled", "failed")
 DEFAULT_WINDOW = 2.0
+COORDINATE_LIMIT = 1.0e5  # m, as in the mission schema
+# the range of every numeric column that a report computes with
+RANGES = {
+    "t": (0.0, 1.0e7), "x": (-COORDINATE_LIMIT, COORDINATE_LIMIT), "y": (-COORDINATE_LIMIT, COORDINATE_LIMIT),
+    "waypoint": (0.0, 1.0e7), "speed": (0.0, 1.0e3), "stalled": (0.0, 1.0), "failed": (0.0, 1.0),
+    "rate": (0.0, 1.0e3),
+}
 
 
 @dataclass(frozen=True)
@@ -146,28 +156,13 @@ def find_trials(run_dir: Path) -> list[Path]:
 
 
 def read_meta(path: Path) -> dict[str, Any]:
-    """Read and check a run.json.
+    """Read and check a run.json (:mod:`commsnav.runlog.meta`).
 
     Raises:
-        DataError: missing, not JSON, or without the keys a report needs.
+        DataError: missing, not JSON, or a key a report needs missing or of the wrong type.
     """
     meta = read_json(path, "file not found (every trial directory has a run.json)")
-    if not isinstance(meta, dict):
-        raise DataError(path, 0, f"expected a JSON object, got {type(meta).__name__}")
-    for key, kind in (("system", str), ("robots", list), ("flows", list), ("task_robot", str)):
-        if not isinstance(meta.get(key), kind):
-            raise DataError(path, 0, f"key '{key}' missing or not a {kind.__name__}")
-    try:
-        ids = [str(r["id"]) for r in meta["robots"]]
-        [(str(f["label"]), float(f["a_min"])) for f in meta["flows"]]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DataError(path, 0, f"robots need an 'id' and flows a 'label' and 'a_min' ({exc})") from None
-    if meta["task_robot"] not in ids:
-        raise DataError(path, 0, f"task_robot {meta['task_robot']!r} is not one of the robots")
-    outcome = meta.get("outcome")
-    if outcome is not None and not isinstance(outcome, dict):
-        raise DataError(path, 0, "'outcome' is not a JSON object")
-    return meta
+    return check_meta(meta, path)
 
 
 def read_trial(directory: Path) -> TrialLog:
@@ -203,12 +198,8 @@ def read_trial(directory: Path) -> TrialLog:
 
 def _lines(path: Path, what: str) -> list[str]:
     """The lines of a CSV (without newlines), refusing an incomplete last line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(path, 0, f"file not found (every trial directory has a {what})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, 0, f"cannot read: {exc}") from None
+    missing = f"file not found (every trial directory has a {what})"
+    text = safeio.read_text(path, safeio.LIMITS["log"], missing)
     if not text.strip():
         raise DataError(path, 1, "the file is empty (expected a header row)")
     lines = text.split("\n")
@@ -276,11 +267,15 @@ def _read_log(path: Path, ids: tuple[str, ...], labels: tuple[str, ...]) -> dict
     if len(back):
         i = int(back[0]) + 1
         raise DataError(path, 2 + i * n, f"time goes backwards or repeats: t={t[i, 0]} after {t[i - 1, 0]}")
-    for name in flow_cols + ["x", "y", "t"]:
-        nonfinite = np.flatnonzero(~np.isfinite(cols[name]))
-        if len(nonfinite):
-            i = int(nonfinite[0])
-            raise DataError(path, i + 2, f"column '{name}': {rows[i][header.index(name)]!r} is not finite")
+    for name in flow_cols + list(NUMERIC):
+        lo, hi = RANGES.get(name, (-math.inf, math.inf))
+        if name.startswith("rate_"):
+            lo, hi = RANGES["rate"]
+        bad = np.flatnonzero(~(np.isfinite(cols[name]) & (cols[name] >= lo) & (cols[name] <= hi)))
+        if len(bad):
+            i = int(bad[0])
+            within = f"a finite number in [{lo:g}, {hi:g}]" if math.isfinite(lo) else "finite"
+            raise DataError(path, i + 2, f"column '{name}': {rows[i][header.index(name)]!r} is not {within}")
     return cols
 
 
