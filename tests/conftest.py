@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import pytest
+from hypothesis import settings
+
+# CI runs the same examples every time (a red CI must mean a regression, not a new draw);
+# local runs draw new examples and keep what fails in .hypothesis/ (docs/testing.md).
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @dataclass

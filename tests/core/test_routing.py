@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.stats import norm
 
@@ -63,6 +63,8 @@ def formations(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray]:
     spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()))
     coord = st.tuples(st.floats(0, 30), st.floats(0, 10))
     pos = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
+    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[np.triu_indices(n, 1)]
+    assume(gaps.min() >= 0.5)  # robots are discs: a formation never puts two at one point
     return spec, pos
 
 
