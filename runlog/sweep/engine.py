@@ -4,13 +4,16 @@ Both give the standard futures interface: a :class:`~concurrent.futures.ProcessP
 locally, ``distributed.Client.get_executor()`` on Dask (an existing engine, not a scheduler of
 our own). :func:`run_tasks` keeps a bounded number of tasks in flight, hands each result to
 the caller (which may add new tasks: a point's trials once its plan is back), and deals with
-workers that die: the task is retried once, alone (so a task that kills its worker cannot
-take an innocent one down with it twice), and then given up as failed. Nothing here stops
-because a task failed.
+workers that die. A death is held against a task only when the task ran alone: when a
+worker dies while several tasks are in flight, every one of them runs again alone, uncounted
+(a task that had not even started cannot be blamed); a task that kills its worker while
+alone is retried once, alone, and then given up as failed. Nothing here stops because a task
+failed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import signal
 import time
@@ -229,6 +232,7 @@ def parse_local(text: str) -> int:
 class _Pending(Generic[T]):
     task: T
     attempt: int
+    alone: bool = False  # it was the only task in flight (a death is then its own)
 
 
 def run_tasks(
@@ -273,8 +277,8 @@ def run_tasks(
             engine.renew()
             lost = False
         if not lost:
-            if retries and not flying:
-                submit(retries.popleft(), retries)  # alone: if it fails again, it was its own fault
+            if retries and not flying:  # alone: a death now is its own
+                submit(dataclasses.replace(retries.popleft(), alone=True), retries)
             elif not retries and all(p.attempt == 1 for p in flying.values()):
                 limit = IN_FLIGHT_PER_SLOT * engine.slots
                 while queue and len(flying) < limit:
@@ -286,8 +290,11 @@ def run_tasks(
             try:
                 result = future.result()
             except Exception as exc:  # the worker died, or the result could not come back
-                lost = lost or engine.lost(exc)
-                if item.attempt == 1:
+                died = engine.lost(exc)
+                lost = lost or died
+                if died and not item.alone:  # a shared worker died: unknown whose fault, run it alone
+                    retries.append(_Pending(item.task, item.attempt))
+                elif item.attempt == 1:
                     retries.append(_Pending(item.task, 2))
                 else:
                     on_failure(item.task, _describe(exc))

@@ -31,6 +31,17 @@ def test_a_task_that_kills_its_worker_is_retried_once_then_failed_and_the_rest_g
     assert (tmp_path / "five").exists()
 
 
+def test_a_task_caught_in_anothers_crash_before_it_ran_is_not_blamed(tmp_path):
+    engine = LocalEngine(1)  # one worker, two tasks in flight: the second has not started
+    try:
+        tasks = [(0, "always", None), (1, "once", str(tmp_path / "one")), (2, None, None)]
+        results, failures = run(engine, tasks)
+    finally:
+        engine.close(cancel=False)
+    # task 1 died only once on its own (its first run was cut short by task 0's crash)
+    assert set(failures) == {0} and results == {1: 1, 2: 4}
+
+
 def test_results_may_add_tasks_which_run_too():
     engine = LocalEngine(1)
     try:
