@@ -55,7 +55,7 @@ class Engine(Protocol):
         ...
 
     def lost(self, exc: BaseException) -> bool:
-        """Whether an exception means the engine lost its workers (and must be renewed)."""
+        """Whether an exception means a worker died under the task (renew() follows when idle)."""
         ...
 
     def renew(self) -> None:
@@ -179,8 +179,8 @@ class DaskEngine:
         return [str(info.get("address", "")), *sorted(info.get("workers", {}))]
 
     def lost(self, exc: BaseException) -> bool:
-        """Dask replaces dead workers itself; a KilledWorker only fails its task."""
-        return False
+        """A worker died (KilledWorker); Dask replaces it itself, so nothing is renewed."""
+        return type(exc).__name__ == "KilledWorker"
 
     def renew(self) -> None:
         """Nothing to do: the nannies restart workers."""
