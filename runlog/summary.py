@@ -47,11 +47,12 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 
 def _control_share(meta: dict[str, Any]) -> float | None:
     """Share of a trial's transmissions that carried control frames (None without a medium)."""
-    counters = meta.get("medium", {}).get("counters")
-    if not counters:
-        return None
-    control = sum(c["control_slots"] for c in counters.values())
-    total = control + sum(c["data_slots"] for c in counters.values())
+    medium = meta.get("medium")
+    counters = medium.get("counters") if isinstance(medium, dict) else None
+    if not isinstance(counters, dict) or not counters:
+        return None  # no medium, or a run.json checked by runlog.meta has none
+    control = sum(int(c.get("control_slots", 0)) for c in counters.values())
+    total = control + sum(int(c.get("data_slots", 0)) for c in counters.values())
     return control / total if total else None
 
 

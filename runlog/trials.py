@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, PlanningError
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
@@ -79,8 +81,9 @@ class TrialLogSink(Protocol):
 
     meta: dict[str, Any]
 
-    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = ()) -> None:
-        """Take rows of log.csv and routes.csv."""
+    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = (),
+               batch: int | None = None) -> None:
+        """Take rows of log.csv and routes.csv (a batch number seen before: skip it)."""
 
     def finish(self, status: str, outcome: dict[str, Any] | None = None, **extra: Any) -> None:
         """Record how the run ended."""
@@ -89,13 +92,16 @@ class TrialLogSink(Protocol):
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """Run one trial, logging as it goes into ``job.directory``; returns run.json's content.
 
-    A KeyboardInterrupt ends the trial early: what was logged is kept, and run.json says
-    ``status: interrupted``.
+    See :func:`execute_trial` for how a trial ends (finished, interrupted, failed).
+
+    Raises:
+        CommsnavError: the mission or plan cannot be read, the trial directory cannot be
+            created, or run.json cannot be written (a full disk: the last good one is kept).
     """
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
     meta = trial_meta(mission, plan, job.system, job.trial, job.seed)
-    log = RunLog(Path(job.directory), flow_labels(mission), meta, MEDIUM_COLUMNS)
+    log = RunLog(Path(job.directory), flow_labels(mission), meta, extra_columns=MEDIUM_COLUMNS)
     return execute_trial(mission, plan, job.system, job.trial, job.seed, job.duration, log)
 
 
@@ -125,63 +131,136 @@ def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, see
 
 def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int,
                   duration: float | None, log: TrialLogSink) -> dict[str, Any]:
-    """Simulate one trial into ``log`` (rows appended as it goes); returns run.json's content."""
+    """Simulate one trial into ``log`` (rows appended as it goes); returns run.json's content.
+
+    A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one) ends the trial early: what was
+    logged is kept and run.json says ``status: interrupted``. An error ends it too, with
+    ``status: failed`` and ``error`` (its type, message, the exit code it stands for and, for
+    a bug, the traceback) in run.json.
+
+    Raises:
+        CommsnavError: run.json cannot be written (naming the file; the last good one is kept).
+    """
     labels = flow_labels(mission)
     ids = mission.ids
     roles = tuple(r.role for r in mission.spec.robots)
     task = resolve_task(mission)
-    team = make_team(system, mission, WaypointSchedule.from_plan(plan))
     recorder = _Recorder(log, ids, roles, labels, task.robots[0])
     started = time.perf_counter()
     status = "finished"
     outcome = None
-    rng = trial_seed(seed, trial)
-    world = TrueWorld.create(mission, rng)  # drawn first: every system of the trial meets it
+    error: dict[str, Any] | None = None
     try:
+        team = make_team(system, mission, WaypointSchedule.from_plan(plan))
+        rng = trial_seed(seed, trial)
+        world = TrueWorld.create(mission, rng)  # drawn first: every system of the trial meets it
         result = run_to_end(simulate(mission, team, rng, duration, world=world), recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
+        recorder.flush()
     except KeyboardInterrupt:
         status = "interrupted"
-    finally:
-        recorder.flush()
-        wall = time.perf_counter() - started
-        last = recorder.last
-        final = {} if last is None else {
-            "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
-        }
-        if last is not None and "medium" in log.meta:
-            log.meta["medium"]["counters"] = last.medium.per_robot(ids)
-        log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final)
+    except Exception as exc:  # recorded in run.json: the command's exit code says so
+        status, error = "failed", failure(exc)
+    if error is None or error["type"] != "DataError":  # keep what was logged, unless the log broke
+        for attempt in range(2):  # a first signal landing here: the batch is written once, whole
+            try:
+                recorder.flush()
+                break
+            except KeyboardInterrupt:
+                if attempt:
+                    raise
+            except CommsnavError as exc:
+                status, error, outcome = "failed", error or failure(exc), None
+                break
+    wall = time.perf_counter() - started
+    last = recorder.last
+    final = {} if last is None else {
+        "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
+    }
+    if last is not None and "medium" in log.meta:
+        log.meta["medium"]["counters"] = last.medium.per_robot(ids)
+    extra = {"error": error} if error else {}
+    for attempt in range(2):  # a first signal that lands in finish() must not lose the record
+        try:
+            log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final, **extra)
+            break
+        except KeyboardInterrupt:
+            if attempt:
+                raise
+        except DataError as exc:
+            if error is None:
+                raise
+            detail = f"{exc.detail}; the trial had failed: {error['message']}"
+            raise DataError(exc.file, exc.line, detail) from None
     return log.meta
 
 
+def failure(exc: BaseException) -> dict[str, Any]:
+    """How an error that ended a trial is recorded in run.json's ``error``.
+
+    ``exit_code`` is what the command exits with for it: 2 for bad input or a file that
+    cannot be written, 3 for an infeasible problem, 1 for a bug (with its traceback).
+    """
+    out: dict[str, Any] = {"type": type(exc).__name__, "message": str(exc)}
+    if isinstance(exc, InfeasibleError | PlanningError):
+        out["exit_code"] = 3
+    elif isinstance(exc, CommsnavError):
+        out["exit_code"] = 2
+    else:
+        out["exit_code"] = 1
+        out["traceback"] = "".join(traceback.format_exception(exc))
+    return out
+
+
+@dataclass
+class _Batch:
+    """Ticks not yet handed to the log, and the number their batch will be written as."""
+
+    number: int
+    ticks: list[tuple[Tick, list[list[Any]], list[list[Any]]]] = field(default_factory=list)
+
+
 class _Recorder:
-    """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks."""
+    """Turns ticks into log rows, appended every ``ROWS_PER_WRITE`` ticks.
+
+    A tick is added in one step and a written batch replaced in one step, so an interrupt
+    at any point leaves every tick either in the log once or still in the batch, and
+    :attr:`last` is always the last tick of the log plus the batch: nothing lost or doubled.
+    """
 
     def __init__(self, log: TrialLogSink, ids: tuple[str, ...], roles: tuple[str, ...],
                  labels: tuple[str, ...], task_robot: int) -> None:
         self.log, self.ids, self.roles, self.labels = log, ids, roles, labels
         self.task_robot = task_robot
-        self.rows: list[list[Any]] = []
-        self.routes: list[list[Any]] = []
+        self.batch = _Batch(0)
         self.notices: list[dict[str, Any]] = []
         self.track: list[tuple[float, np.ndarray, np.ndarray]] = []  # t, task robot, rates
-        self.last: Tick | None = None
+        self._written_last: Tick | None = None
+
+    @property
+    def last(self) -> Tick | None:
+        """The last tick recorded."""
+        return self.batch.ticks[-1][0] if self.batch.ticks else self._written_last
 
     def on_tick(self, tick: Tick) -> None:
-        self.last = tick
+        rows = tick_rows(tick, self.ids, self.roles)
+        routes = route_rows(tick, self.ids, self.labels)
+        self.batch.ticks.append((tick, rows, routes))
         self.track.append((tick.t, tick.positions[self.task_robot], tick.rates))
-        self.rows.extend(tick_rows(tick, self.ids, self.roles))
-        self.routes.extend(route_rows(tick, self.ids, self.labels))
         self.notices.extend({"t": tick.t, "event": text} for text in tick.notices)
-        if len(self.rows) >= ROWS_PER_WRITE * len(self.ids):
+        if len(self.batch.ticks) >= ROWS_PER_WRITE:
             self.flush()
 
     def flush(self) -> None:
-        self.log.append(self.rows, self.routes)
-        self.rows, self.routes = [], []
+        batch = self.batch
+        if not batch.ticks:
+            return
+        self.log.append([r for _, rows, _ in batch.ticks for r in rows],
+                        [r for _, _, routes in batch.ticks for r in routes], batch.number)
+        self._written_last = batch.ticks[-1][0]
+        self.batch = _Batch(batch.number + 1)
 
 
 def _below_near(mission: Any, task: TaskSpecResolved, track: list[tuple[float, np.ndarray, np.ndarray]]

@@ -19,8 +19,8 @@ key path and what was expected.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -32,13 +32,15 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from commsnav.core.errors import MissionError
+from commsnav.core import safeio
+from commsnav.core.errors import DataError, MissionError
 from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
 from commsnav.core.mission.checks import check_mission
 from commsnav.core.mission.model import Mission
 from commsnav.core.mission.overrides import OverrideError, apply_overrides, overrides_at
 from commsnav.core.mission.schema_errors import describe_validation_error, suggest
 from commsnav.core.mission.spec import MissionSpec
+from commsnav.core.mission.strict_yaml import parse_yaml as parse_strict_yaml
 
 BUNDLED_MISSIONS = "commsnav.missions"
 BUNDLED_SWEEPS = "sweeps"  # a folder of commsnav.missions
@@ -76,13 +78,20 @@ def _names(root: Traversable) -> list[str]:
 
 
 def _resolve(path: Path, kind: str, root: Traversable) -> Path:
-    """A file, or the bundled file of that name in ``root``."""
-    if path.is_file():
-        return path
+    """A file, or the bundled file of that name in ``root``.
+
+    Anything else that exists at the path (a FIFO, a device, a directory not named like a
+    bundled file) is returned for the reader to refuse with its reason.
+    """
     names = _names(root)
     stem = path.name[:-5] if path.name.endswith(".yaml") else path.name
-    if str(path) in (stem, stem + ".yaml") and stem in names:
+    bundled = str(path) in (stem, stem + ".yaml") and stem in names
+    if path.is_file() or ((path.exists() or path.is_symlink()) and not (bundled and path.is_dir())):
+        return path
+    if bundled:
         return Path(str(root.joinpath(stem + ".yaml")))
+    if path.parent != Path("."):
+        return path  # a missing file in some directory: "file not found"
     hint = suggest(stem, names)
     raise MissionError(
         path, "", f"no such file, and no bundled {kind} of that name{hint} (bundled: {', '.join(names)})"
@@ -91,13 +100,17 @@ def _resolve(path: Path, kind: str, root: Traversable) -> Path:
 
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a YAML mapping with ``yaml.safe_load``."""
-    return parse_yaml(_read(_DISK, path, "file not found"), path)
+    return parse_yaml(_read(_DISK, path, "file not found", "mission"), path)
 
 
 def parse_yaml(raw: bytes, path: Path) -> dict[str, Any]:
-    """Parse a file's bytes as a YAML mapping with ``yaml.safe_load`` (``path`` names it in errors)."""
+    """Parse a file's bytes as a YAML mapping; ``path`` names it in errors.
+
+    ``yaml.safe_load`` with the refusals of :mod:`.strict_yaml`: duplicate keys, deep nesting,
+    alias bombs.
+    """
     try:
-        data = yaml.safe_load(raw.decode("utf-8"))
+        data = parse_strict_yaml(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise MissionError(path, "", "not a text file (expected YAML)") from None
     except yaml.YAMLError as exc:
@@ -153,15 +166,17 @@ def load_mission_files(files: MissionFiles, overrides: Mapping[str, Any] | None 
 
 def _load(path: Path, source: _Source, overrides: Mapping[str, Any]) -> Mission:
     """The stages: YAML, overrides, schema, map, checks, frozen Mission."""
-    raw = _read(source, path, "file not found")
+    raw = _read(source, path, "file not found", "mission")
     data = parse_yaml(raw, path)
     try:
         spec: MissionSpec = _with_overrides(data, overrides, path)
         map_path = source.locate(path, spec.map)
         try:
-            map_raw = source.read(map_path)
-        except (FileNotFoundError, IsADirectoryError):
+            map_raw = source.read(map_path, "map")
+        except FileNotFoundError:
             raise MissionError(path, "map", f"map file not found: {map_path}") from None
+        except DataError as exc:
+            raise MissionError(path, "map", f"{map_path}: {exc.detail}") from None
         the_map, map_bytes = _load_map(map_path, map_raw, source)
         check_mission(spec, the_map, path)
     except MissionError as exc:
@@ -192,7 +207,7 @@ def _blame(exc: MissionError, overrides: Mapping[str, Any]) -> MissionError:
 
 def load_map(path: Path) -> tuple[Map, bytes]:
     """Load a polygon map or a ROS map_server grid; return it and the bytes it came from."""
-    return _load_map(path, _read(_DISK, path, "file not found"), _DISK)
+    return _load_map(path, _read(_DISK, path, "file not found", "map"), _DISK)
 
 
 def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
@@ -203,22 +218,30 @@ def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
         grid: GridMapSpec = validate(GridMapSpec, data, path)
         image_path = source.locate(path, grid.image)
         occupancy, image_bytes = _read_occupancy(source, image_path, grid.negate, path)
-        the_map = map_from_grid(
-            grid.name or path.stem,
-            occupancy,
-            grid.resolution,
-            (grid.origin[0], grid.origin[1]),
-            grid.free_thresh,
-            grid.locations,
-            grid.note,
-        )
+        try:
+            the_map = map_from_grid(
+                grid.name or path.stem,
+                occupancy,
+                grid.resolution,
+                (grid.origin[0], grid.origin[1]),
+                grid.free_thresh,
+                grid.locations,
+                grid.note,
+            )
+        except ValueError as exc:
+            raise MissionError(path, "image", str(exc)) from None
         raw += image_bytes
     else:
         poly: PolygonMapSpec = validate(PolygonMapSpec, data, path)
         free = [_shape(s, path, f"free[{i}]") for i, s in enumerate(poly.free)]
         obstacles = [_shape(s, path, f"obstacles[{i}]") for i, s in enumerate(poly.obstacles)]
         walls = np.array([list(w) for w in poly.walls], dtype=np.float64).reshape(-1, 4)
-        the_map = map_from_polygons(poly.name or path.stem, free, obstacles, walls, poly.locations, poly.note)
+        try:
+            the_map = map_from_polygons(
+                poly.name or path.stem, free, obstacles, walls, poly.locations, poly.note
+            )
+        except ValueError as exc:
+            raise MissionError(path, "", str(exc)) from None
     if the_map.free.is_empty:
         raise MissionError(path, "", "the map has no free space")
     for name, point in the_map.locations.items():
@@ -235,21 +258,13 @@ def _shape(spec: Any, path: Path, key: str) -> Any:
 
 
 def _read_occupancy(source: _Source, image_path: Path, negate: bool, yaml_path: Path) -> tuple[Any, bytes]:
-    from PIL import Image, UnidentifiedImageError
-
     try:
-        raw = source.read(image_path)
-    except (FileNotFoundError, IsADirectoryError):
+        raw = source.read(image_path, "image")
+        gray = safeio.grey_image(raw, image_path)
+    except FileNotFoundError:
         raise MissionError(yaml_path, "image", f"image file not found: {image_path}") from None
-    except OSError as exc:
-        raise MissionError(yaml_path, "image", f"cannot read {image_path}: {exc.strerror}") from None
-    try:
-        with Image.open(io.BytesIO(raw)) as img:
-            gray = np.asarray(img.convert("L"), dtype=np.float64)
-    except (UnidentifiedImageError, OSError, ValueError):
-        raise MissionError(
-            yaml_path, "image", f"{image_path.name} is not a readable image (expected PGM or PNG)"
-        ) from None
+    except DataError as exc:
+        raise MissionError(yaml_path, "image", f"{image_path}: {exc.detail}") from None
     # ROS map_server: p = (255 - v) / 255, or v / 255 when negate (field notes section 6).
     occupancy = gray / 255.0 if negate else (255.0 - gray) / 255.0
     return occupancy, raw
@@ -262,8 +277,13 @@ class _Source(Protocol):
         """The path that ``name`` (written in the file ``base``) refers to."""
         ...
 
-    def read(self, path: Path) -> bytes:
-        """The bytes of a file (FileNotFoundError when there is none)."""
+    def read(self, path: Path, kind: str) -> bytes:
+        """The bytes of a file of a kind of :data:`~commsnav.core.safeio.LIMITS`.
+
+        Raises:
+            FileNotFoundError: there is none.
+            DataError: it is not a regular file, or too large for its kind, or unreadable.
+        """
         ...
 
 
@@ -273,8 +293,10 @@ class _Disk:
     def locate(self, base: Path, name: str) -> Path:
         return (base.parent / name).resolve()
 
-    def read(self, path: Path) -> bytes:
-        return path.read_bytes()
+    def read(self, path: Path, kind: str) -> bytes:
+        if not (os.path.exists(path) or os.path.islink(path)):
+            raise FileNotFoundError(str(path))
+        return safeio.read_regular(path, safeio.LIMITS[kind])
 
 
 _DISK = _Disk()
@@ -296,8 +318,8 @@ class _Recorder(_Disk):
         self.links[_link(base, name)] = str(path)
         return path
 
-    def read(self, path: Path) -> bytes:
-        raw = super().read(path)
+    def read(self, path: Path, kind: str) -> bytes:
+        raw = super().read(path, kind)
         self.contents[str(path)] = raw
         return raw
 
@@ -320,7 +342,7 @@ class MissionFiles:
         """Where the file ``name`` written in ``base`` was found when the files were kept."""
         return Path(self.links.get(_link(base, name), str(base.parent / name)))
 
-    def read(self, path: Path) -> bytes:
+    def read(self, path: Path, kind: str) -> bytes:
         """The bytes kept for a path."""
         try:
             return self.contents[str(path)]
@@ -328,10 +350,10 @@ class MissionFiles:
             raise FileNotFoundError(str(path)) from None
 
 
-def _read(source: _Source, path: Path, missing: str) -> bytes:
+def _read(source: _Source, path: Path, missing: str, kind: str) -> bytes:
     try:
-        return source.read(path)
+        return source.read(path, kind)
     except FileNotFoundError:
         raise MissionError(path, "", missing) from None
-    except OSError as exc:
-        raise MissionError(path, "", f"cannot read: {exc.strerror}") from None
+    except DataError as exc:
+        raise MissionError(path, "", exc.detail) from None

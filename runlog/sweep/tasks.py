@@ -9,8 +9,6 @@ commsnav installed and nothing else: no shared file system, no files written.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 import traceback
@@ -27,7 +25,7 @@ from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.systems import SystemName
 from commsnav.runlog.files import to_jsonable
 from commsnav.runlog.trials import MEDIUM_COLUMNS, execute_trial, trial_meta
-from commsnav.runlog.writer import ROUTE_COLUMNS, columns, versions
+from commsnav.runlog.writer import ROUTE_COLUMNS, columns, csv_text, versions
 
 PlanStatus = Literal["planned", "infeasible", "no_plan", "invalid", "error"]
 TrialStatus = Literal["finished", "interrupted", "error"]
@@ -148,6 +146,10 @@ def run_trial_task(task: TrialTask) -> TrialResult:
     except Exception as exc:  # a bug: recorded, the sweep goes on
         return TrialResult(task.point, task.system, task.trial, "error", {}, b"", b"",
                            f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+    if log.meta["status"] == "failed":  # the trial recorded its error (execute_trial): as a bug above
+        error = log.meta.get("error") or {}
+        return TrialResult(task.point, task.system, task.trial, "error", {}, b"", b"",
+                           f"{error.get('type')}: {error.get('message')}\n{error.get('traceback', '')}")
     status: TrialStatus = "finished" if log.meta["status"] == "finished" else "interrupted"
     return TrialResult(
         task.point, task.system, task.trial, status, to_jsonable(log.meta),
@@ -166,9 +168,15 @@ class MemoryLog:
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
         self.rows: list[Sequence[Any]] = []
         self.routes: list[Sequence[Any]] = []
+        self._batch = -1
 
-    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = ()) -> None:
-        """Keep rows of log.csv and routes.csv."""
+    def append(self, rows: Iterable[Sequence[Any]], routes: Iterable[Sequence[Any]] = (),
+               batch: int | None = None) -> None:
+        """Keep rows of log.csv and routes.csv (a batch number kept already is skipped)."""
+        if batch is not None:
+            if batch <= self._batch:
+                return
+            self._batch = batch
         self.rows.extend(rows)
         self.routes.extend(routes)
 
@@ -181,11 +189,7 @@ class MemoryLog:
 
 def pack_csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> bytes:
     """A CSV file's bytes, as :class:`~commsnav.runlog.writer.RunLog` writes them, compressed."""
-    text = io.StringIO()
-    writer = csv.writer(text)
-    writer.writerow(header)
-    writer.writerows(rows)
-    return zlib.compress(text.getvalue().encode("utf-8"), 3)
+    return zlib.compress((csv_text([header]) + csv_text(rows)).encode("utf-8"), 3)
 
 
 def unpack_csv(data: bytes) -> bytes:
