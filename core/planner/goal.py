@@ -113,7 +113,7 @@ def _component(region: BaseGeometry, point: FloatArray) -> Polygon:
     return parts[int(np.argmin(dist))]
 
 
-def _corners(path: FloatArray) -> FloatArray:
+def path_corners(path: FloatArray) -> FloatArray:
     """Arc-length positions of the path's corners (clusters of bends merged)."""
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
@@ -127,13 +127,14 @@ def _corners(path: FloatArray) -> FloatArray:
     return np.array([c[len(c) // 2] for c in out], dtype=np.float64)
 
 
-def _point_at(path: FloatArray, u: FloatArray) -> FloatArray:
+def point_at(path: FloatArray, u: FloatArray) -> FloatArray:
+    """Points of a polyline at arc lengths u."""
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     return np.stack([np.interp(u, arc, path[:, 0]), np.interp(u, arc, path[:, 1])], axis=-1)
 
 
-def _seeds(length: float, corners: FloatArray, m: int) -> list[FloatArray]:
+def relay_arcs(length: float, corners: FloatArray, m: int) -> list[FloatArray]:
     """Relay arc positions: at corners (longest hops split), and evenly spaced."""
     even = np.arange(1, m + 1) * length / (m + 1)
     if m == 0:
@@ -183,7 +184,7 @@ def find_goal_formations(validity: Validity, regions: Regions, budget: Budget, c
         for robot, slot, uu in zip(owner, slots, u, strict=True):
             key = (robot, slot, round(float(uu), 9))
             if key not in snapped:
-                snapped[key] = regions.snap(robot, _point_at(paths[slot], uu))
+                snapped[key] = regions.snap(robot, point_at(paths[slot], uu))
             f[robot] = snapped[key]
         return f
 
@@ -198,7 +199,7 @@ def find_goal_formations(validity: Validity, regions: Regions, budget: Budget, c
         lengths = np.array([_length(paths[k]) for k in slots])
         out = []
         for seed in _slot_seeds(paths, slots):
-            owner = _assign(mission.starts, support, [_point_at(paths[k], u)
+            owner = _assign(mission.starts, support, [point_at(paths[k], u)
                                                       for k, u in zip(slots, seed, strict=True)])
 
             def objective(uu: FloatArray, o: list[int] = owner) -> float:
@@ -286,7 +287,7 @@ def _cut(path: FloatArray, tree: list[FloatArray]) -> FloatArray:
                                for b in tree])
     length = _length(path)
     u = np.linspace(0.0, length, max(2, int(np.ceil(length / 0.2)) + 1))
-    near = shapely.distance(lines, shapely.points(_point_at(path, u))) < TREE_JOIN
+    near = shapely.distance(lines, shapely.points(point_at(path, u))) < TREE_JOIN
     if not near.any():
         return path
     cut = float(u[int(np.flatnonzero(near)[-1])])
@@ -295,7 +296,7 @@ def _cut(path: FloatArray, tree: list[FloatArray]) -> FloatArray:
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     rest = path[arc > cut]
-    return np.vstack([_point_at(path, np.array([cut])), rest])
+    return np.vstack([point_at(path, np.array([cut])), rest])
 
 
 def _allocate(paths: list[FloatArray], m: int) -> list[int]:
@@ -312,7 +313,7 @@ def _slot_seeds(paths: list[FloatArray], slots: list[int]) -> list[FloatArray]:
     per_path = []
     for k, path in enumerate(paths):
         m = slots.count(k)
-        per_path.append(_seeds(_length(path), _corners(path), m))
+        per_path.append(relay_arcs(_length(path), path_corners(path), m))
     n_seeds = max(len(s) for s in per_path)
     return [np.concatenate([s[min(i, len(s) - 1)] for s in per_path]) for i in range(n_seeds)]
 

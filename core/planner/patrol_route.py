@@ -10,7 +10,8 @@ to the first location.
 
 The route is sampled exactly where the planner checks a motion (:func:`motion_fractions`):
 every ``resolution`` metres along each straight segment, counted from its start, and at its
-end. Those samples are the patrol points a support placement must serve.
+end. Those samples are the patrol points a support placement must serve; the approach is
+sampled the same way (its placement may differ from the lap's).
 
 Pure: no printing, no files.
 """
@@ -28,7 +29,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
-from commsnav.core.arrays import FloatArray, IntArray
+from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.mission import Mission
 from commsnav.core.planner.goal import shortest_path
 from commsnav.core.planner.validity import motion_fractions
@@ -51,6 +52,10 @@ class PatrolRoute:
         sample_leg: (S,) leg of every sample.
         sample_arc: (S,) distance along the lap of every sample, m.
         tolerance: a location is visited within this distance, m.
+        vertex: (S,) whether a sample is a vertex of its leg (where the robot may turn).
+        approach_samples: (A, 2) the approach's checked positions, its start first.
+        approach_vertex: (A,) whether an approach sample is a vertex of the approach.
+        approach_arc: (A,) distance along the approach of every sample, m.
     """
 
     robot: int
@@ -62,6 +67,10 @@ class PatrolRoute:
     sample_leg: IntArray
     sample_arc: FloatArray
     tolerance: float
+    vertex: BoolArray
+    approach_samples: FloatArray
+    approach_vertex: BoolArray
+    approach_arc: FloatArray
 
     @property
     def lap_length(self) -> float:
@@ -90,15 +99,25 @@ def polyline_length(path: FloatArray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def polyline_samples(path: FloatArray, resolution: float) -> FloatArray:
-    """The first vertex, then every checked point of each segment (motion fractions)."""
-    out = [path[:1]]
+def polyline_samples(path: FloatArray, resolution: float) -> tuple[FloatArray, BoolArray]:
+    """The first vertex, then every checked point of each segment (motion fractions).
+
+    Returns:
+        (P, 2) points and (P,) whether each is a vertex of the path.
+    """
+    out, vertex = [path[:1]], [np.ones(1, dtype=bool)]
     for a, b in zip(path[:-1], path[1:], strict=True):
         if np.linalg.norm(b - a) <= 0.0:
             continue
         f = motion_fractions(a[None], b[None], resolution)
         out.append(a + f[:, None] * (b - a))
-    return np.concatenate(out)
+        vertex.append(f >= 1.0)
+    return np.concatenate(out), np.concatenate(vertex)
+
+
+def _arcs(points: FloatArray, offset: float = 0.0) -> FloatArray:
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.asarray(offset + np.concatenate([[0.0], np.cumsum(steps)]), dtype=np.float64)
 
 
 def patrol_region(mission: Mission, robot: int, points: FloatArray) -> BaseGeometry:
@@ -107,14 +126,24 @@ def patrol_region(mission: Mission, robot: int, points: FloatArray) -> BaseGeome
     Free space eroded by the robot's radius + clearance + ``PATH_TOL`` + a margin: the
     controller's waypoint tolerance ``delta`` if every location is still in one part of it
     (a robot that turns towards its next waypoint once within ``delta`` of a corner waypoint
-    then stays clear of the wall), else half of it, else none.
+    then stays clear of the wall), else half of it, else none; without the discs around the
+    static robots that the patrol robot must keep its separation from (+ ``PATH_TOL``),
+    unless they cut a location off.
     """
     spec = mission.spec
     r = spec.robots[robot].radius + spec.planner.clearance + PATH_TOL
     delta = spec.controller.delta
+    statics = shapely.union_all([
+        shapely.Point(mission.starts[i]).buffer(max(spec.planner.safe_distance,
+                                                    spec.robots[robot].radius + s.radius)
+                                                + PATH_TOL, quad_segs=8)
+        for i, s in enumerate(spec.robots) if s.is_static])
     for extra in (delta, 0.5 * delta, 0.0):
         part = _part_of(mission.map.eroded(r + extra), points[0])
         if part is not None and all(part.covers(shapely.points(points))):
+            away = _part_of(part.difference(statics), points[0])
+            if away is not None and all(away.covers(shapely.points(points))):
+                return away
             return part
     return mission.map.eroded(r)
 
@@ -144,16 +173,18 @@ def patrol_route(mission: Mission) -> PatrolRoute:
     entry = np.asarray(nearest_points(region, shapely.points(start))[0].coords[0])
     approach = _dedupe(np.concatenate([start[None], shortest_path(region, entry, pts[0])]))
     res = mission.spec.planner.resolution
-    parts, leg_of, arcs, offset = [], [], [], 0.0
+    parts, leg_of, arcs, vertex, offset = [], [], [], [], 0.0
     for j, leg in enumerate(legs):
-        s = polyline_samples(leg, res)
+        s, v = polyline_samples(leg, res)
         parts.append(s)
+        vertex.append(v)
         leg_of.append(np.full(len(s), j, dtype=np.int64))
-        steps = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(s, axis=0), axis=1))])
-        arcs.append(offset + steps)
+        arcs.append(_arcs(s, offset))
         offset += polyline_length(leg)
+    a_samples, a_vertex = polyline_samples(approach, res)
     return PatrolRoute(robot, tuple(task.sequence), pts, legs, approach, np.concatenate(parts),
-                       np.concatenate(leg_of), np.concatenate(arcs), float(task.tolerance))
+                       np.concatenate(leg_of), np.concatenate(arcs), float(task.tolerance),
+                       np.concatenate(vertex), a_samples, a_vertex, _arcs(a_samples))
 
 
 def _dedupe(path: FloatArray) -> FloatArray:
@@ -162,40 +193,81 @@ def _dedupe(path: FloatArray) -> FloatArray:
     return np.asarray(path[keep], dtype=np.float64)
 
 
+class Geodesics:
+    """Shortest-path distances inside a region to fixed targets, from any source.
+
+    A visibility graph on the region's reflex vertices (built once, with which vertices
+    every target sees), then per source: the vertices and targets it sees, Dijkstra, and
+    for each target the best vertex it sees (or the straight line). A source outside the
+    region is first moved onto it (the distance moved is added). Unreachable targets get
+    ``inf``.
+    """
+
+    def __init__(self, region: BaseGeometry, targets: FloatArray) -> None:
+        """Build the graph of ``region`` (its part nearest to each source is used later)."""
+        self.parts = [g for g in shapely.get_parts(region)
+                      if isinstance(g, Polygon) and not g.is_empty]
+        self.targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        self._graphs: dict[int, tuple[FloatArray, BaseGeometry, FloatArray, FloatArray]] = {}
+
+    def _graph(self, k: int) -> tuple[FloatArray, BaseGeometry, FloatArray, FloatArray]:
+        """Part k's reflex vertices, its fattened polygon, vertex distances, target costs."""
+        if k not in self._graphs:
+            part = self.parts[k]
+            poly = orient(part, 1.0)
+            verts = []
+            for ring in [poly.exterior, *poly.interiors]:
+                c = np.asarray(ring.coords)[:-1]
+                u, w = c - np.roll(c, 1, axis=0), np.roll(c, -1, axis=0) - c
+                verts.append(c[u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0] < 0])
+            nodes = np.concatenate(verts).reshape(-1, 2)
+            fat = part.buffer(1e-6)
+            shapely.prepare(fat)
+            n = len(nodes)
+            i, j = np.triu_indices(n, k=1)
+            ok = shapely.covered_by(shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1)),
+                                    fat)
+            w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
+            graph = coo_matrix((w[ok], (i[ok], j[ok])), shape=(n, n)).tocsr()
+            between = dijkstra(graph, directed=False) if n else np.zeros((0, 0))
+            tg = self.targets
+            ti, ni = np.repeat(np.arange(len(tg)), n), np.tile(np.arange(n), len(tg))
+            seen = shapely.covered_by(shapely.linestrings(np.stack([tg[ti], nodes[ni]], axis=1)),
+                                      fat)
+            last = np.full(len(ti), np.inf)
+            last[seen] = np.linalg.norm(tg[ti[seen]] - nodes[ni[seen]], axis=1)
+            self._graphs[k] = (nodes, fat, between, last.reshape(len(tg), n))
+        return self._graphs[k]
+
+    def from_source(self, source: FloatArray) -> FloatArray:
+        """(T,) shortest-path metres from ``source`` to every target."""
+        src = np.asarray(source, dtype=np.float64).reshape(2)
+        k = int(np.argmin([shapely.distance(g, shapely.points(src)) for g in self.parts]))
+        part = self.parts[k]
+        extra = 0.0
+        if not part.covers(shapely.points(src)):
+            near = np.asarray(part.exterior.interpolate(part.exterior.project(
+                shapely.points(src))).coords[0])
+            extra, src = float(np.linalg.norm(near - src)), near
+        nodes, fat, between, last = self._graph(k)
+        to_nodes = np.full(len(nodes), np.inf)
+        if len(nodes):
+            sees = shapely.covered_by(shapely.linestrings(np.stack(
+                [np.broadcast_to(src, nodes.shape), nodes], axis=1)), fat)
+            to_nodes[sees] = np.linalg.norm(nodes[sees] - src, axis=1)
+            to_nodes = np.min(to_nodes[:, None] + between, axis=0)
+        direct = np.full(len(self.targets), np.inf)
+        sees = shapely.covered_by(shapely.linestrings(np.stack(
+            [np.broadcast_to(src, self.targets.shape), self.targets], axis=1)), fat)
+        direct[sees] = np.linalg.norm(self.targets[sees] - src, axis=1)
+        via = np.min(to_nodes[None] + last, axis=1) if len(nodes) else direct
+        return np.asarray(np.minimum(direct, via) + extra, dtype=np.float64)
+
+
 def geodesic_distances(region: BaseGeometry, source: FloatArray, targets: FloatArray
                        ) -> FloatArray:
     """Shortest-path distances inside ``region`` from ``source`` to every target (T, 2).
 
-    A visibility graph on the source and the region's reflex vertices, then for each target
-    the best visible vertex. A source outside the region is first moved onto it (the
-    distance moved is added). Unreachable targets get ``inf``.
+    See :class:`Geodesics` (which reuses its graph for many sources).
     """
-    parts = [g for g in shapely.get_parts(region) if isinstance(g, Polygon) and not g.is_empty]
-    src = np.asarray(source, dtype=np.float64)
-    part = parts[int(np.argmin([shapely.distance(g, shapely.points(src)) for g in parts]))]
-    extra = 0.0
-    if not part.covers(shapely.points(src)):
-        near = np.asarray(part.exterior.interpolate(part.exterior.project(shapely.points(src)))
-                          .coords[0])
-        extra, src = float(np.linalg.norm(near - src)), near
-    poly = orient(part, 1.0)
-    verts = [src]
-    for ring in [poly.exterior, *poly.interiors]:
-        c = np.asarray(ring.coords)[:-1]
-        u, w = c - np.roll(c, 1, axis=0), np.roll(c, -1, axis=0) - c
-        verts.extend(c[u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0] < 0])
-    nodes = np.asarray(verts)
-    fat = part.buffer(1e-6)
-    shapely.prepare(fat)
-    i, j = np.triu_indices(len(nodes), k=1)
-    ok = shapely.covered_by(shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1)), fat)
-    w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
-    graph = coo_matrix((w[ok], (i[ok], j[ok])), shape=(len(nodes),) * 2).tocsr()
-    dist = dijkstra(graph, directed=False, indices=0)
-    tg = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
-    ti = np.repeat(np.arange(len(tg)), len(nodes))
-    ni = np.tile(np.arange(len(nodes)), len(tg))
-    seen = shapely.covered_by(shapely.linestrings(np.stack([tg[ti], nodes[ni]], axis=1)), fat)
-    cost = np.full(len(ti), np.inf)
-    cost[seen] = dist[ni[seen]] + np.linalg.norm(tg[ti[seen]] - nodes[ni[seen]], axis=1)
-    return np.asarray(cost.reshape(len(tg), len(nodes)).min(axis=1) + extra, dtype=np.float64)
+    return Geodesics(region, targets).from_source(source)

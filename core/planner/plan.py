@@ -98,15 +98,21 @@ class PlanStatistics(_Frozen):
 
 
 class PlanStations(_Frozen):
-    """Stations of the support robots for some legs of a patrol lap."""
+    """Stations of the support robots for one run of a patrol lap (or of the approach)."""
 
-    legs: list[int] = Field(description="Legs of the lap served (leg j: sequence[j] to "
-                            "sequence[j + 1], the last one closing the lap).")
+    legs: list[int] = Field(description="Legs of the lap the run touches (leg j: sequence[j] "
+                            "to sequence[j + 1], the last one closing the lap); empty for the "
+                            "approach.")
     positions: list[tuple[float, float]] = Field(description="(M, 2) station of every "
                                                  "robot of patrol.support, m.")
-    slack: float = Field(description="Lowest routing slack over those legs' samples.")
+    slack: float = Field(description="Lowest routing slack over the run's route samples.")
     travel: float = Field(ge=0.0, description="Shortest-path metres the supports travel to "
                           "these stations.")
+    start: float = Field(default=0.0, ge=0.0, description="Metres along the lap (the "
+                         "approach) where the run begins: the patrol robot waits there while "
+                         "the supports move to these stations.")
+    end: float | None = Field(default=None, description="Metres along the lap (the approach) "
+                              "where the run ends; null: at the end of its last leg.")
 
 
 class PlanLeg(_Frozen):
@@ -128,7 +134,11 @@ class PlanPatrol(_Frozen):
     lap_length: float = Field(ge=0.0, description="Route length of one lap, m.")
     support: list[str] = Field(description="The support robots, in the order of positions.")
     fixed: bool = Field(description="One set of stations serves the whole patrol.")
-    stations: list[PlanStations] = Field(min_length=1, description="Stations, in leg order.")
+    stations: list[PlanStations] = Field(min_length=1, description="Stations of the lap's "
+                                         "runs, in order (one when fixed).")
+    approach: list[PlanStations] = Field(default_factory=list, description="Stations of the "
+                                         "approach's runs, in order; empty when the first "
+                                         "stations of the lap serve the approach.")
     lap_starts: list[int] = Field(description="Waypoint at which each lap starts (the robot "
                                   "at sequence[0]), and the last waypoint (laps + 1 entries).")
     legs: list[PlanLeg] = Field(description="Every leg of every lap, in order.")
