@@ -48,6 +48,7 @@ from commsnav.core.planner.validity import Validity, infeasible_error
 FIXED_SHARE = 0.5  # of the placement budget, for one placement of the whole lap
 REPAIR_MOVES = 4  # climb moves that try to extend a run
 LOOKAHEAD = 5.0  # m a new run's placement is first asked to serve
+HANDOVER_BACK = 10.0  # m back along a run where the next placement may take over
 Run = tuple[int, int, Choice]  # first sample, last sample, stations
 
 
@@ -99,13 +100,14 @@ def _sweep(search: PlacementSearch, span: tuple[int, int], origins: FloatArray,
     """Runs covering the samples of ``span`` in order (module docstring, step 2)."""
     first, last = span
     bps = search.coarse(search.samples(first, last))
-    legs = search.route.sample_leg
-    locations = [k for k in range(first + 1, min(last, search.lap)) if legs[k] != legs[k - 1]]
     runs: list[Run] = []
     a, here, choice, stuck = first, origins, seed, first + 1
     while True:
-        choice = _start_run(search, a, stuck, last, here, choice)
-        reached = min(a + 1, last)
+        choice, reached = _start_run(search, a, stuck, last, here, choice)
+        if runs:  # where the patrol robot waits while the supports move
+            pa, pb, previous = runs[-1]
+            a = _handover(search, previous, choice, pa, pb)
+            runs[-1] = (pa, a, previous)
         for b in bps[bps > reached]:
             piece = search.samples(reached + 1, int(b))
             _, _, allowed = search.scope([(a, int(b))])
@@ -119,24 +121,48 @@ def _sweep(search: PlacementSearch, span: tuple[int, int], origins: FloatArray,
                 continue
             reached = _furthest(search, choice, a, reached, int(b))
             break
-        stuck = reached + 1  # the next run's placement must serve this sample
-        passed = [k for k in locations if a < k < reached]
-        if reached < last and passed:  # hand over at the last location passed
-            reached = passed[-1]
-        if runs and runs[-1][2] == choice:  # the same stations go on: one run
-            a = runs.pop()[0]
         runs.append((a, reached, choice))
         if reached >= last:
             return runs
-        a, here = reached, search.cand[list(choice)]
+        a, here, stuck = reached, search.cand[list(choice)], reached + 1
+
+
+def _handover(search: PlacementSearch, previous: Choice, choice: Choice, first: int,
+              last: int) -> int:
+    """The sample where one run hands over to the next placement (``choice``).
+
+    ``choice`` serves the route from ``last`` on; going back along the previous run (at
+    most HANDOVER_BACK metres, breakpoint by breakpoint) while it serves that too, the
+    breakpoint with the highest lower slack of the two placements is taken: the supports'
+    move between them keeps the routing more easily there.
+    """
+    bps = search.coarse(search.samples(first + 1, last))
+    bps = bps[search.arc[bps] >= search.arc[last] - HANDOVER_BACK][::-1]
+    back = last
+    for k in bps[bps < last]:
+        piece = search.samples(int(k), back - 1)
+        if not (search.fits(choice, search.scope([(int(k), last)])[2])
+                and search.first_failure(choice, piece) is None):
+            break
+        back = int(k)
+    shared = bps[bps >= back]
+    if len(shared) < 2:
+        return last
+    worse = np.minimum(search.slacks(search.cand[list(previous)], shared),
+                       search.slacks(search.cand[list(choice)], shared))
+    return int(shared[int(np.argmax(worse))])
 
 
 def _start_run(search: PlacementSearch, a: int, stuck: int, last: int, origins: FloatArray,
-               previous: Choice | None) -> Choice:
+               previous: Choice | None) -> tuple[Choice, int]:
     """A placement for a run from sample a, past ``stuck`` (the previous run's end).
 
     Asked to serve up to LOOKAHEAD metres past ``stuck``, else up to ``stuck``, else the
-    next sample only.
+    next sample only: first by a climb from the previous stations (a placement near them
+    makes a short move between the runs), then by a search from every seed.
+
+    Returns:
+        The placement and the last sample it was found to serve.
     """
     seeds = [previous] if previous is not None else []
     stuck = min(stuck, last)
@@ -144,9 +170,13 @@ def _start_run(search: PlacementSearch, a: int, stuck: int, last: int, origins: 
     ahead = stuck + int(np.searchsorted(arc, arc[0] + LOOKAHEAD))
     got: Choice | Unserved | None = None
     for b in dict.fromkeys([min(ahead, last), stuck, min(a + 1, last)]):
+        if previous is not None:
+            got = search.climb(previous, [(a, b)])
+            if not isinstance(got, Unserved):
+                return got, b
         got = search.find([(a, b)], origins, seeds)
         if not isinstance(got, Unserved):
-            return got
+            return got, b
         if got.timed_out:
             break
     assert isinstance(got, Unserved)

@@ -55,7 +55,9 @@ COARSE_STEP = 1.0  # m; the second stage of the lazy check
 CLIMB_STEP = 2.0  # m; the climb's first step
 CLIMB_SEEDS = 2  # seeds climbed from
 NAMED_SEEDS = 64  # combinations of named-location candidates tried at most
-_WORK = 8  # hardest samples a move is first scored on
+_WORK = 8  # samples per batch of a threshold test (and seeds are first scored on)
+DESCENT_GAIN = 0.05  # m; a descent move must save this much travel
+CLIMB_GAIN = 1e-4  # a climb move must raise the lowest slack by this much
 _FRONT = 16  # recently failing samples checked first
 _ANGLES = np.arange(8) * (np.pi / 4)
 DIRECTIONS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=1)
@@ -109,6 +111,7 @@ class PlacementSearch:
         ends = [f.destination for f in validity.solver.spec.flows if f.destination in statics]
         self._anchor = self.base[ends[0] if ends else statics[0]] if statics else None
         self.starts = self.nearest_choice(self.base[list(support)])
+        self._anchor_to: FloatArray | None = None
 
     # -- evaluations ----------------------------------------------------------------------
 
@@ -173,10 +176,11 @@ class PlacementSearch:
         return np.arange(first, last + 1, dtype=np.int64)
 
     def coarse(self, idx: IntArray) -> IntArray:
-        """One sample per COARSE_STEP metres of the run, and every route vertex in it."""
+        """One sample per COARSE_STEP metres of the run, its ends and every route vertex."""
         step = np.floor(self.arc[idx] / COARSE_STEP)
-        first = np.concatenate([[True], np.diff(step) > 0])
-        return np.asarray(idx[first | self._vertex[idx]], dtype=np.int64)
+        keep = np.concatenate([[True], np.diff(step) > 0]) | self._vertex[idx]
+        keep[-1] = True
+        return np.asarray(idx[keep], dtype=np.int64)
 
     # -- the search -----------------------------------------------------------------------
 
@@ -231,12 +235,19 @@ class PlacementSearch:
               ) -> Choice | Unserved:
         """The compass climb of the module docstring, from ``choice``, at most ``moves`` moves.
 
+        A move is first tested on the hardest samples, then on all coarse ones, as
+        "is s above the current lowest slack?" (cheap exact checks, the SOCP only when they
+        cannot decide, stopping at the first sample that is not); only an accepted move has
+        its slacks solved.
+
         Returns:
             A placement serving the runs, or the best placement found (with its worst
             coarse sample) once no move helps, the budget is spent or ``moves`` were made.
         """
         idx, coarse, allowed = self.scope(ranges)
         members = set(idx.tolist())
+        coarse = np.unique(np.concatenate([coarse, np.array(
+            [f for f in self._front if f in members], dtype=np.int64)])).astype(np.int64)
         start = self.repair(choice, allowed)
         if start is None:
             return Unserved(choice, int(idx[-1]))
@@ -251,30 +262,39 @@ class PlacementSearch:
                 coarse = np.unique(np.concatenate([coarse, self._front[:1]])).astype(np.int64)
                 s = self.slacks(self.cand[list(choice)], coarse)
                 continue
-            work = np.unique(np.concatenate([
-                coarse[np.argsort(s, kind="stable")[:_WORK]],
-                np.array([f for f in self._front if f in members][:_WORK],
-                         dtype=np.int64)]))
-            now = self.low(choice, work)
-            worst = self.points[coarse[int(np.argmin(s))]]
+            hardest = coarse[np.argsort(s, kind="stable")]
+            worst = self.points[hardest[0]]
             order = np.argsort(np.linalg.norm(self.cand[list(choice)] - worst, axis=1),
                                kind="stable")
-            moved = self._move(choice, order, step, allowed, work, now, coarse, low)
+            moved = self._move(choice, order, step, allowed, hardest, low + CLIMB_GAIN)
             if moved is None:
                 step /= 2.0
                 if step < CANDIDATE_SPACING - 1e-9:
                     break
                 continue
-            choice, s = moved
+            choice = moved
+            s = self.slacks(self.cand[list(choice)], coarse)
             made += 1
             if moves is not None and made >= moves:
                 break
         return Unserved(choice, int(coarse[int(np.argmin(s))]), late)
 
+    def above(self, choice: Choice, idx: IntArray, level: float) -> bool:
+        """Whether s >= level at every sample of idx (in order; stops at the first not)."""
+        if not self.separated(choice):
+            return False
+        self.evaluations += 1
+        for lo in range(0, len(idx), _WORK):  # small batches: most trials fail early
+            part = idx[lo:lo + _WORK]
+            means, variances = self.v.channel.matrices_batch(
+                self.formations(self.cand[list(choice)], part))
+            if not feasible_batch(self.v.solver, means, variances, level, stop_early=True).all():
+                return False
+        return True
+
     def _move(self, choice: Choice, order: IntArray, step: float, allowed: BoolArray,
-              work: IntArray, now: float, coarse: IntArray, low: float
-              ) -> tuple[Choice, FloatArray] | None:
-        """The first compass move that raises the lowest slack (work, then coarse)."""
+              hardest: IntArray, level: float) -> Choice | None:
+        """The first compass move that lifts every coarse sample above ``level``."""
         seen: set[Choice] = set()
         for slot in order:
             for d in DIRECTIONS:
@@ -285,11 +305,8 @@ class PlacementSearch:
                 if trial in seen:
                     continue
                 seen.add(trial)
-                if self.low(trial, work) <= now + 1e-6:
-                    continue
-                s = self.slacks(self.cand[list(trial)], coarse)
-                if float(s.min()) > low + 1e-6:
-                    return trial, s
+                if self.above(trial, hardest, level):
+                    return trial
                 if self.budget.expired("placement"):
                     return None
         return None
@@ -306,7 +323,12 @@ class PlacementSearch:
         return int(pool[int(np.argmin(np.linalg.norm(self.cand[pool] - target, axis=1)))])
 
     def descend(self, choice: Choice, ranges: Ranges, origins: FloatArray) -> Choice:
-        """Move stations to cheaper candidates while the placement serves the runs."""
+        """Move stations to cheaper candidates while the placement serves the runs.
+
+        Per station, the candidates cheaper for its robot are sorted by that travel and
+        bisected for the cheapest that keeps the placement serving (serving is roughly
+        monotone in how far a station is pulled back); repeated until no station moves.
+        """
         idx, coarse, allowed = self.scope(ranges)
         travel = self.travel(origins)
         choice = self.assign(choice, travel)
@@ -315,15 +337,18 @@ class PlacementSearch:
             improved = False
             for slot in np.argsort(-travel[np.arange(len(choice)), list(choice)]):
                 here = travel[slot, choice[slot]]
-                cheaper = np.flatnonzero(allowed & (travel[slot] < here - 1e-6))
-                for c in cheaper[np.argsort(travel[slot, cheaper], kind="stable")]:
-                    trial = choice[:slot] + (int(c),) + choice[slot + 1:]
+                cheaper = np.flatnonzero(allowed & (travel[slot] < here - DESCENT_GAIN))
+                cheaper = cheaper[np.argsort(travel[slot, cheaper], kind="stable")]
+                lo, hi, found = 0, len(cheaper) - 1, None
+                while lo <= hi and not self.finish_by.expired("placement"):
+                    mid = (lo + hi) // 2
+                    trial = choice[:slot] + (int(cheaper[mid]),) + choice[slot + 1:]
                     if self.separated(trial) and self.serves(trial, idx, coarse):
-                        choice, improved = self.assign(trial, travel), True
-                        break
-                    if self.finish_by.expired("placement"):
-                        break
-                if improved or self.finish_by.expired("placement"):
+                        found, hi = trial, mid - 1
+                    else:
+                        lo = mid + 1
+                if found is not None:
+                    choice, improved = self.assign(found, travel), True
                     break
         return choice
 
@@ -381,14 +406,20 @@ class PlacementSearch:
         here = self.nearest_choice(origins)
         seeds = [here, self.starts]
         if self._anchor is not None:
-            far = self.points[idx][int(np.argmax(geodesic_distances(
-                self._region, self._anchor, self.points[idx])))]
+            if self._anchor_to is None:  # metres from the anchor, at one sample per metre
+                every = np.concatenate([self.coarse(self.samples(0, self.lap - 1)), self.coarse(
+                    self.samples(self.lap, len(self.points) - 1))])
+                self._anchor_to = np.full(len(self.points), -np.inf)
+                self._anchor_to[every] = geodesic_distances(self._region, self._anchor,
+                                                            self.points[every])
+            far = self.points[idx][int(np.argmax(self._anchor_to[idx]))]
             path = shortest_path(self._region, self._anchor, far)
             length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
             corners = path_corners(path)
             for k in range(1, m + 1):
                 for arcs in relay_arcs(length, corners, k):
                     seeds.append(self._with_relays(here, point_at(path, arcs), travel, allowed))
+            seeds.extend(self._extensions(here, int(idx[0]), far, travel, allowed))
         mission = self.v.mission
         named = sorted(set(self.nearest_choice(np.array([mission.point(n) for n in
                                                          sorted(mission.map.locations)]))))
@@ -396,17 +427,49 @@ class PlacementSearch:
             seeds.extend(tuple(c) for c in itertools.combinations(named, m))
         return seeds
 
+    def _extensions(self, here: Choice, first: int, far: FloatArray, travel: FloatArray,
+                    allowed: BoolArray) -> list[Choice]:
+        """The chain of ``here`` extended towards ``far`` by the supports it can spare.
+
+        A support is spared when, with the patrol robot at the run's first sample, the
+        routing still meets the margin without it (its links gone); the spared ones
+        (k = 1 .. all of them) go evenly along the shortest path to ``far`` from the
+        station of a needed support (or the anchor) nearest to it.
+        """
+        assert self._anchor is not None
+        f = self.formations(self.cand[list(here)], np.array([first]))[0]
+        busy, idle = [], []
+        for j, i in enumerate(self.support):
+            g = f.copy()
+            g[i] = f[i] + 1e6  # out of every link's reach
+            (idle if self.v.route(g).slack >= self.v.margin else busy).append(j)
+        if not idle:
+            return []
+        ends = np.vstack([self._anchor[None], self.cand[[here[j] for j in busy]]])
+        near = ends[int(np.argmin(geodesic_distances(self._region, far, ends)))]
+        path = shortest_path(self._region, near, far)
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        out = []
+        for k in range(1, len(idle) + 1):
+            for arcs in relay_arcs(length, path_corners(path), k):
+                out.append(self._with_relays(here, point_at(path, arcs), travel, allowed,
+                                             idle))
+        return out
+
     def _with_relays(self, here: Choice, points: FloatArray, travel: FloatArray,
-                     allowed: BoolArray) -> Choice:
-        """``here``, with the supports cheapest to move taking the allowed points nearest."""
+                     allowed: BoolArray, movable: list[int] | None = None) -> Choice:
+        """``here``, with the supports cheapest to move (of ``movable``) taking the allowed
+        points nearest to ``points``.
+        """
         pool = np.flatnonzero(allowed)
         if pool.size == 0:
             return here
         spots = [int(pool[int(np.argmin(np.linalg.norm(self.cand[pool] - p, axis=1)))])
                  for p in np.asarray(points).reshape(-1, 2)]
-        cost = travel[:, spots]
+        rows_of = list(range(len(here))) if movable is None else movable
+        cost = travel[np.ix_(rows_of, spots)]
         rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, 1e9))
         out = list(here)
         for r, c in zip(rows, cols, strict=True):
-            out[r] = spots[c]
+            out[rows_of[r]] = spots[c]
         return tuple(out)

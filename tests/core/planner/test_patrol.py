@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from plan_oracle import oracle_check
 from shapely.geometry import LineString, Point
 
 from commsnav.core.errors import InfeasibleError
@@ -24,7 +25,8 @@ TOL = 1e-6
 ORACLE_STEP = 0.1  # m between independently checked points along the patrol route
 
 
-def hall_mission(root: Path, name: str, free, locations, robots, sequence, laps=2) -> Path:
+def hall_mission(root: Path, name: str, free, locations, robots, sequence, laps=2,
+                 l0_dbm=-43.0) -> Path:
     root.mkdir(parents=True, exist_ok=True)
     (root / f"{name}-map.yaml").write_text(yaml.safe_dump(
         {"name": name, "free": [list(f) for f in free], "locations": locations}))
@@ -33,7 +35,7 @@ def hall_mission(root: Path, name: str, free, locations, robots, sequence, laps=
         "robots": [{"id": rid, "role": role, "start": list(start)} for rid, role, start in robots],
         "flows": [{"source": "leader", "destination": "ap", "a_min": 0.3, "confidence": 0.8}],
         "task": {"patrol": {"robot": "leader", "sequence": sequence, "laps": laps}},
-        "channel": {"model": "fink", "l0_dbm": -43.0, "variance": "saturating"},
+        "channel": {"model": "fink", "l0_dbm": l0_dbm, "variance": "saturating"},
     }
     path = root / f"{name}.yaml"
     path.write_text(yaml.safe_dump(mission, sort_keys=False))
@@ -161,7 +163,26 @@ def test_levine_patrol_deployment_is_valid(patrol):
             assert dpp.solve(*channel.matrices(f), p.margin).slack >= p.margin - 1e-5
 
 
-def test_fallback_moves_supports_between_legs(tmp_path):
+def runs_of(plan: Plan, lap: int = 0):
+    """(stations, leader points) of every run of one lap: what the robots do between moves."""
+    robot = plan.ids.index(plan.patrol.robot)
+    support = [plan.ids.index(r) for r in plan.patrol.support]
+    a, b = plan.patrol.lap_starts[lap], plan.patrol.lap_starts[lap + 1]
+    forms = plan.formations_array()[a:b + 1]
+    out = []
+    for w in range(len(forms) - 1):
+        f, g = forms[w], forms[w + 1]
+        moved = np.linalg.norm(g - f, axis=1) > 1e-9
+        if moved[support].any():  # the supports move only while the patrol robot waits
+            assert not moved[robot], w
+            continue
+        if not out or not np.allclose(out[-1][0], f[support]):
+            out.append((f[support], [f[robot]]))
+        out[-1][1].append(g[robot])
+    return [(st, np.array(pts)) for st, pts in out]
+
+
+def test_fallback_moves_supports_between_runs(tmp_path):
     # one relay cannot serve both ends of a 60 m hall at once, but it can serve each half
     path = hall_mission(
         tmp_path, "halves", [(0.0, 0.0, 60.0, 4.0)],
@@ -172,23 +193,51 @@ def test_fallback_moves_supports_between_legs(tmp_path):
     plan = plan_mission(mission, seed=0)
     info = plan.patrol
     assert not info.fixed and len(info.stations) >= 2
-    served = sorted(j for g in info.stations for j in g.legs)
-    assert served == list(range(len(info.sequence)))
-    robot = plan.ids.index("leader")
-    forms = plan.formations_array()
+    # the runs cover the lap in order
+    assert info.stations[0].start == 0.0
+    assert info.stations[-1].end == pytest.approx(info.lap_length)
+    for one, two in zip(info.stations[:-1], info.stations[1:], strict=True):
+        assert one.end == pytest.approx(two.start) and one.start < one.end
     xs = [np.asarray(g.positions)[0, 0] for g in info.stations]
     assert min(xs) < 30.0 < max(xs)  # a station on each side of the access point
-    for group in info.stations:
-        for j in group.legs:
-            leg = info.legs[j]
-            xy = forms[leg.start:leg.end + 1, robot]
-            # the supports stand at this group's stations for the whole leg
-            assert np.allclose(forms[leg.start:leg.end + 1, plan.ids.index("relay")],
-                               group.positions[0])
-            pts = np.concatenate([xy[:1]] + [p + np.linspace(0, 1, 6)[1:, None] * (q - p)
-                                             for p, q in zip(xy[:-1], xy[1:], strict=True)])
-            oracle_serves(mission, plan, pts, np.asarray(group.positions))  # every <= 0.2 m
+    runs = runs_of(plan)
+    assert len(runs) == len(info.stations)
+    for (stations, points), group in zip(runs, info.stations, strict=True):
+        assert np.allclose(stations, group.positions)
+        pts = np.concatenate([points[:1]] + [p + np.linspace(0, 1, 6)[1:, None] * (q - p)
+                                             for p, q in zip(points[:-1], points[1:],
+                                                             strict=True)])
+        oracle_serves(mission, plan, pts, stations)  # every <= 0.2 m
     assert min(plan.slack) >= mission.spec.planner.margin - 1e-9
+
+
+def test_a_leg_that_no_fixed_placement_serves_is_split_and_verified(tmp_path):
+    """W -> E along a 30 m hall, the access point in the middle, one relay (issue 12.5)."""
+    path = hall_mission(
+        tmp_path, "hall", [(0.0, 0.0, 30.0, 2.4)], {"W": [1.5, 1.2], "E": [28.5, 1.2]},
+        [("ap", "access_point", (15.0, 2.0)), ("relay", "support", (13.5, 2.0)),
+         ("leader", "sensing", (16.5, 2.0))], ["W", "E"], laps=1, l0_dbm=-53.0)
+    mission = load_mission(path)
+    # independently: no station on a 0.5 m grid serves both ends of the leg
+    dpp = DppRoutingSolver(routing_spec(mission))
+    channel, margin = mission.channel(), mission.spec.planner.margin
+    relay, leader = mission.index("relay"), mission.index("leader")
+    for x in np.arange(0.5, 30.0, 0.5):
+        for y in (0.4, 1.2, 2.0):
+            worst = np.inf
+            for end in ("W", "E"):
+                f = mission.starts.copy()
+                f[relay], f[leader] = (x, y), mission.point(end)
+                worst = min(worst, dpp.solve(*channel.matrices(f), margin).slack)
+            assert worst < margin, (x, y)
+    plan = plan_mission(mission, seed=0)
+    info = plan.patrol
+    assert not info.fixed
+    leg = float(np.linalg.norm(np.subtract(mission.point("E"), mission.point("W"))))
+    inside = [g.end for g in info.stations[:-1] if 1.0 < g.end < leg - 1.0]
+    assert inside  # a hand-over in the middle of the leg W -> E
+    assert oracle_check(mission, plan) > len(plan.times)  # geometry, routing every 0.1 m
+    assert len(runs_of(plan)) == len(info.stations)
 
 
 def test_unservable_patrol_names_the_location(tmp_path):
