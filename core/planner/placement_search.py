@@ -438,7 +438,8 @@ class PlacementSearch:
         """
         assert self._anchor is not None
         f = self.formations(self.cand[list(here)], np.array([first]))[0]
-        busy, idle = [], []
+        busy: list[int] = []
+        idle: list[int] = []
         for j, i in enumerate(self.support):
             g = f.copy()
             g[i] = f[i] + 1e6  # out of every link's reach
@@ -458,9 +459,7 @@ class PlacementSearch:
 
     def _with_relays(self, here: Choice, points: FloatArray, travel: FloatArray,
                      allowed: BoolArray, movable: list[int] | None = None) -> Choice:
-        """``here``, with the supports cheapest to move (of ``movable``) taking the allowed
-        points nearest to ``points``.
-        """
+        """``here``, the supports cheapest to move (of ``movable``) at the points' nearest fits."""
         pool = np.flatnonzero(allowed)
         if pool.size == 0:
             return here
