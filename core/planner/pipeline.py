@@ -23,7 +23,7 @@ import numpy as np
 
 from commsnav.core.errors import MissionError, PlanningError
 from commsnav.core.mission import Mission
-from commsnav.core.planner import goal, patrol, routes, rrt, waypoints
+from commsnav.core.planner import goal, patrol, prioritized, routes, rrt, waypoints
 from commsnav.core.planner.budget import Budget, Clock
 from commsnav.core.planner.diagnosis import exhausted_error
 from commsnav.core.planner.plan import Plan, PlanStatistics
@@ -31,6 +31,8 @@ from commsnav.core.planner.plan_assembly import assemble
 from commsnav.core.planner.validity import Validity, infeasible_error
 
 GOAL_SHARE = 0.4  # the goal search may use this share of the time limit
+JOINT_SHARE = 0.3  # the first joint RRT attempt may use this share of the time left
+PRIORITY_SHARE = 0.5  # then one robot at a time may use this share of the time left
 SHORTCUT_ATTEMPTS = 60  # shortcut tries that always run (reproducible)
 # RRT range per moving robot, chart metres (range = this * sqrt(M)). RRT* steers one step
 # at a time and straight world segments cut corners, so it needs shorter steps.
@@ -174,34 +176,53 @@ def _plan_goal_path(mission: Mission, validity: Validity, regions: routes.Region
                     goals: goal.GoalSearch, algo: str, gen: np.random.Generator,
                     budget: Budget, tick: Callable[[str], None]
                     ) -> tuple[np.ndarray, Validity, list[Validity]]:
-    """The RRT stage: the goal's movers first; then every mobile robot, if idle ones block.
+    """The RRT stage, in attempts until one finds a path.
 
-    In the second attempt the idle robots' routes lead from their starts towards the
-    flow tree and back, so they can make way; the first attempt gets half the time left.
+    1. the joint search over the goal's movers (``JOINT_SHARE`` of the time left);
+    2. the movers one at a time, relays first (:mod:`.prioritized`; ``PRIORITY_SHARE``);
+    3. the joint search again: over every mobile robot if idle ones may block (their
+       routes lead from their starts towards the flow tree and back, so they can make
+       way), else over the movers; all the time left.
     """
     starts = mission.starts
     best = goals.formations[0]
-    attempts = [goals.movers]
-    if set(goals.movers) != set(mission.mobile):
-        attempts.append(tuple(mission.mobile))
     checkers = [validity]
+    movers_v = Validity(mission, solver=validity.solver, movers=goals.movers)
     last: PlanningError | None = None
-    for n, movers in enumerate(attempts):
-        v = validity if movers == tuple(mission.mobile) else Validity(
-            mission, solver=validity.solver, movers=movers)
+
+    def joint(movers: tuple[int, ...], share: float) -> np.ndarray | None:
+        nonlocal last
+        v = validity if movers == tuple(mission.mobile) else movers_v
         checkers.append(v)
-        share = 1.0 if n == len(attempts) - 1 else 0.5
         away = best.copy()
-        idle = [i for i in movers if i not in goals.movers]
-        for i in idle:  # a waypoint off the start, on the flow tree, to make way
+        for i in [i for i in movers if i not in goals.movers]:  # off the start, to make way
             away[i] = regions.snap(i, _nearest_on(goals.paths, starts[i]))
         team = routes.route_team(regions, starts, away, movers)
         try:
-            path = plan_path(v, team, starts, goals.formations, algo, gen, budget.share(share),
+            return plan_path(v, team, starts, goals.formations, algo, gen, budget.share(share),
                              lambda: tick("rrt"))
-            return path, v, checkers
         except rrt.SearchExhausted as exc:
             last = exhausted_error(mission, v, team, goals, exc, budget)
+            return None
+
+    def search(check: Validity, team: rrt.TeamChart, a: np.ndarray, b: np.ndarray,
+               within: Budget) -> np.ndarray:
+        return plan_path(check, team, a, b[None], algo, gen, within, lambda: tick("rrt"))
+
+    path = joint(goals.movers, JOINT_SHARE)
+    if path is not None:
+        return path, movers_v, checkers
+    order = prioritized.priority_order(mission, regions, best, goals.movers)
+    try:
+        path, used = prioritized.one_at_a_time(mission, validity, regions, best, order,
+                                               budget.share(PRIORITY_SHARE), search)
+        return path, movers_v, checkers + used
+    except rrt.SearchExhausted:
+        pass
+    path = joint(tuple(mission.mobile) if set(goals.movers) != set(mission.mobile)
+                 else goals.movers, 1.0)
+    if path is not None:
+        return path, checkers[-1], checkers
     assert last is not None
     raise last
 

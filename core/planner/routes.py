@@ -92,9 +92,9 @@ class Regions:
             while seq[-1] != u and pred[seq[-1]] >= 0:
                 seq.append(int(pred[seq[-1]]))
             nodes = sk.nodes[np.asarray(seq[::-1])]
-        if len(nodes) == 0 or shapely.covered_by(shapely.LineString([pa, pb]), self.region(robot)):
-            pts = np.stack([pa, pb])  # in sight of each other: the straight route
-        else:
+        if len(nodes) == 0:
+            pts = np.stack([pa, pb])
+        else:  # along the medial axis even in sight: the chart then spans the corridor
             pts = np.vstack([pa, nodes, pb])
         keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
         return np.asarray(pts[keep], dtype=np.float64)
