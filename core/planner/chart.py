@@ -9,10 +9,9 @@ coordinates and :class:`Chart` maps each to a world position whose disc fits. Fo
 1. region: the part of free space eroded by r (+ ``CHART_TOL``) that holds the start;
 2. skeleton: the Voronoi diagram of the densified boundary, edges inside the region (an
    approximate medial axis), short spurs dropped;
-3. tour: the shortest-path tree of the skeleton rooted at the robot's (or the team's) goal,
-   walked depth-first with the start's branch last: a closed curve through every skeleton
-   point whose final leg, start to goal, is the tree path (towards the goal = forward in s);
-4. stations along the tour with a normal and left/right reaches (ray cast to the boundary,
+3. route: a polyline in the region, e.g. the robot's path along the skeleton from its start
+   to its goal (:mod:`.routes`; towards the goal = forward in s);
+4. stations along the route with a normal and left/right reaches (ray cast to the boundary,
    capped), shrunk until the convex hull of every two neighbouring cross-sections fits.
 
 A chart point (s, v), s the arc length and v in [-lateral, lateral], maps bilinearly between
@@ -28,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import connected_components
 from shapely.geometry import MultiPoint, Point
 from shapely.geometry.base import BaseGeometry
 
@@ -36,7 +35,7 @@ from commsnav.core.arrays import FloatArray, IntArray
 
 CHART_TOL = 0.01  # m; the chart keeps this much more clearance than validity needs
 BOUNDARY_STEP = 0.2  # m; boundary sampling of the Voronoi skeleton
-STATION_STEP = 0.25  # m; longest step between stations along the tour
+STATION_STEP = 0.25  # m; longest step between stations along the route
 SPUR_LENGTH = 0.5  # m; leaf branches of the skeleton shorter than this are dropped
 REACH_FACTOR = 1.5  # lateral reach at most this times the station's clearance (+ a step)
 OPEN_FILL = 0.6  # regions filling this much of their bounding box get a BoxChart
@@ -49,8 +48,8 @@ class Chart:
 
     Attributes:
         arc: (K,) strictly increasing arc length of the stations, arc[0] = 0.
-        centres: (K, 2) station positions on the skeleton tour.
-        normals: (K, 2) unit normals, to the left of the tour direction.
+        centres: (K, 2) station positions on the route.
+        normals: (K, 2) unit normals, to the left of the route's direction.
         left: (K,) lateral reach along +normal, m.
         right: (K,) lateral reach along -normal, m.
         lateral: half-range of the chart's lateral coordinate v, m.
@@ -65,7 +64,7 @@ class Chart:
 
     @property
     def length(self) -> float:
-        """Arc length of the tour, m."""
+        """Arc length of the route, m."""
         return float(self.arc[-1])
 
     @property
@@ -90,9 +89,8 @@ class Chart:
     def from_world(self, point: FloatArray, tol: float = 1e-7) -> tuple[FloatArray, float]:
         """Chart coordinates of the world point nearest to ``point`` that the chart covers.
 
-        Every covered point has at least two preimages (the tour passes each skeleton point
-        twice); the one furthest along the tour is returned, which for a start is on the leg
-        that leads to the goal.
+        A point covered by several patches (where the route bends or turns back) has several
+        preimages; the one furthest along the route is returned.
 
         Returns:
             (s, v) and the distance between ``point`` and the chart's image of (s, v).
@@ -257,56 +255,6 @@ def _prune_spurs(nodes: FloatArray, edges: IntArray) -> IntArray:
             if length < SPUR_LENGTH and len(adj.get(v, [])) >= 3:
                 alive[chain] = False
     return edges[alive]
-
-
-def tour_key(skeleton: Skeleton, root: int, start: int) -> tuple[int, ...]:
-    """What a tour depends on: its root, then the child towards ``start`` at every fork."""
-    parent, children = _tree(skeleton, root)
-    forks, v = [], start
-    while v != root and parent[v] >= 0:
-        if len(children.get(int(parent[v]), [])) > 1:
-            forks.append(v)
-        v = int(parent[v])
-    return (root, *sorted(forks))
-
-
-def _tree(skeleton: Skeleton, root: int) -> tuple[IntArray, dict[int, list[int]]]:
-    """Shortest-path tree from ``root``: parents (-1 at the root) and children lists."""
-    n = len(skeleton.nodes)
-    e = skeleton.edges
-    parent = np.full(n, -1, dtype=np.int64)
-    children: dict[int, list[int]] = {}
-    if len(e) == 0:
-        return parent, children
-    w = np.linalg.norm(skeleton.nodes[e[:, 0]] - skeleton.nodes[e[:, 1]], axis=1)
-    graph = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    dist, pred = dijkstra(graph, directed=False, indices=root, return_predecessors=True)
-    parent[:] = np.where(pred < 0, -1, pred)
-    for v in np.argsort(dist, kind="stable"):
-        if parent[v] >= 0:
-            children.setdefault(int(parent[v]), []).append(int(v))
-    return parent, children
-
-
-def build_chart(skeleton: Skeleton, key: tuple[int, ...]) -> Chart:
-    """The chart of the tour ``key`` (see :func:`tour_key`): start's branch visited last."""
-    root, toward_start = key[0], set(key[1:])
-    _, children = _tree(skeleton, root)
-    order = {v: sorted(c, key=lambda u: (u in toward_start, u)) for v, c in children.items()}
-    seq = [root]
-    stack: list[tuple[int, int]] = [(root, 0)]
-    while stack:  # iterative depth-first walk: down every child, back up to the parent
-        v, i = stack[-1]
-        kids = order.get(v, [])
-        if i < len(kids):
-            stack[-1] = (v, i + 1)
-            stack.append((kids[i], 0))
-            seq.append(kids[i])
-        else:
-            stack.pop()
-            if stack:
-                seq.append(stack[-1][0])
-    return polyline_chart(skeleton.region, skeleton.nodes[np.asarray(seq)])
 
 
 def polyline_chart(region: BaseGeometry, points: FloatArray) -> Chart:

@@ -23,18 +23,10 @@ import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
-from commsnav.core.maps import Map
 from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.chart import (
-    CHART_TOL,
-    OPEN_FILL,
     BoxChart,
     Chart,
-    Skeleton,
-    build_chart,
-    build_skeleton,
-    region_of,
-    tour_key,
 )
 from commsnav.core.planner.validity import Validity, motion_fractions
 
@@ -92,36 +84,6 @@ class TeamChart:
     def chart_of(self, robot: int) -> Chart | BoxChart:
         """The chart of a mobile robot (by robot index)."""
         return self.charts[self.mobile.index(robot)]
-
-
-def team_chart(the_map: Map, starts: FloatArray, mobile: tuple[int, ...], radii: FloatArray,
-               roots: FloatArray) -> TeamChart:
-    """Build the charts of a team, sharing skeletons and tours between similar robots.
-
-    Args:
-        the_map: the map.
-        starts: (N, 2) start formation.
-        mobile: indices of the mobile robots.
-        radii: (M,) disc radius (radius + clearance) of each mobile robot.
-        roots: (M, 2) where each robot's tour is rooted (its goal, or the team's goal).
-    """
-    skeletons: dict[tuple[float, int], Skeleton] = {}
-    charts: dict[tuple[float, tuple[int, ...]], Chart | BoxChart] = {}
-    out: list[Chart | BoxChart] = []
-    for j, i in enumerate(mobile):
-        r = round(float(radii[j]) + CHART_TOL, 6)
-        part, region = region_of(the_map.eroded(r), starts[i])
-        if region.area >= OPEN_FILL * region.envelope.area:  # an open region
-            out.append(charts.setdefault((r, (-1 - part,)), BoxChart(region)))
-            continue
-        if (r, part) not in skeletons:
-            skeletons[(r, part)] = build_skeleton(region)
-        sk = skeletons[(r, part)]
-        key = tour_key(sk, sk.nearest_node(roots[j]), sk.nearest_node(starts[i]))
-        if (r, key) not in charts:
-            charts[(r, key)] = build_chart(sk, key)
-        out.append(charts[(r, key)])
-    return TeamChart(tuple(out), tuple(mobile), np.asarray(starts, dtype=np.float64).copy())
 
 
 def quiet_ompl() -> None:

@@ -1,4 +1,4 @@
-"""Free-space charts: every chart point is a position whose disc fits, on any map."""
+"""Free-space route charts: every chart point is a position whose disc fits, on any map."""
 
 from __future__ import annotations
 
@@ -8,25 +8,16 @@ from shapely.geometry import Point, box
 
 from commsnav.core.maps import map_from_grid, map_from_polygons
 from commsnav.core.mission.loader import load_mission
-from commsnav.core.planner.chart import (
-    CHART_TOL,
-    BoxChart,
-    Chart,
-    build_chart,
-    build_skeleton,
-    region_of,
-    tour_key,
-)
-from commsnav.core.planner.rrt import team_chart
+from commsnav.core.planner.chart import BoxChart, Chart
+from commsnav.core.planner.routes import robot_regions, route_team
 
 R = 0.28  # radius + clearance of a Scarab with the default clearance
 
 
-def chart_of(the_map, start, root, radius=R):
-    _, region = region_of(the_map.eroded(radius + CHART_TOL), np.asarray(start))
-    sk = build_skeleton(region)
-    return build_chart(sk, tour_key(sk, sk.nearest_node(np.asarray(root)),
-                                    sk.nearest_node(np.asarray(start))))
+def chart_of(the_map, start, goal, radius=R):
+    """The route chart of one robot from ``start`` to ``goal``."""
+    regions = robot_regions(the_map, np.asarray([start], dtype=float), (0,), np.array([radius]))
+    return regions.chart(0, np.asarray(start, dtype=float), np.asarray(goal, dtype=float))
 
 
 def assert_all_fit(the_map, points, radius=R):
@@ -60,25 +51,25 @@ def test_every_chart_point_fits(name):
     assert_all_fit(the_map, chart.to_world(samples(chart, rng)))
 
 
-def test_levine_chart_covers_the_corridors_and_fits():
+def test_levine_route_chart_follows_the_corridors_and_fits():
     mission = load_mission("levine-corner")
     chart = chart_of(mission.map, mission.starts[1], mission.point("goal"))
     world = chart.to_world(samples(chart, np.random.default_rng(1), 5000))
     assert_all_fit(mission.map, world)
-    # the samples reach every corridor, not just the one the start is in
-    assert world[:, 0].min() < 2 and world[:, 0].max() > 30 and world[:, 1].max() > 24
-    for p in [(5.0, 1.0), (9.75, 12.0), (16.0, 24.25), (23.75, 20.0), (28.0, 0.5)]:
+    # the samples cover the way to the goal, from wall to wall, and not the far corridors
+    assert world[:, 0].min() < 2.5 and world[:, 1].max() > 11.5 and world[:, 0].max() < 25
+    for p in [(5.0, 0.4), (5.0, 1.6), (16.0, 1.0), (23.75, 6.0), (23.4, 11.0)]:
         assert chart.from_world(np.array(p))[1] < 1e-6, p
 
 
-def test_tour_leads_from_the_start_to_the_goal():
+def test_route_leads_from_the_start_to_the_goal():
     mission = load_mission("levine-corner")
     goal = np.array(mission.point("goal"))
     chart = chart_of(mission.map, mission.starts[1], goal)
     s = [chart.from_world(np.array(p))[0][0]
          for p in (mission.starts[1], (12.0, 1.0), (22.5, 1.5), (23.75, 6.0), goal)]
     assert s == sorted(s)  # moving towards the goal is moving forward in arc length
-    assert chart.length - s[-1] < 0.5  # the goal is where the tour ends
+    assert chart.length - s[-1] < 1e-6 and s[0] < 1e-6  # from the start to the goal
 
 
 def test_from_world_inverts_to_world():
@@ -105,7 +96,9 @@ def test_open_room_gets_a_box_chart_and_separate_parts_their_own():
     corridor = [box(20, 0, 40, 2), box(38, 0, 40, 20)]  # an L: fills little of its box
     the_map = map_from_polygons("two", [room, *corridor], [], np.zeros((0, 4)), {})
     starts = np.array([[1.0, 1.0], [5.0, 4.0], [22.0, 1.0]])
-    team = team_chart(the_map, starts, (1, 2), np.array([R, R]), np.array([[9.0, 7.0]] * 2))
+    goals = np.array([[1.0, 1.0], [9.0, 7.0], [39.0, 18.0]])
+    regions = robot_regions(the_map, starts, (1, 2), np.array([R, R]))
+    team = route_team(regions, starts, goals, (1, 2))
     assert isinstance(team.charts[0], BoxChart) and isinstance(team.charts[1], Chart)
     rng = np.random.default_rng(4)
     states = rng.uniform(team.low, team.high, size=(500, len(team.low)))
@@ -115,3 +108,4 @@ def test_open_room_gets_a_box_chart_and_separate_parts_their_own():
     assert_all_fit(the_map, forms[:, 2])
     assert np.all(forms[:, 1, 0] < 10) and np.all(forms[:, 2, 0] > 20)  # each stays in its part
     assert np.allclose(team.formations(team.state_of(starts)[None])[0], starts)
+    assert np.allclose(team.formations(team.state_of(goals)[None])[0], goals)
