@@ -6,6 +6,8 @@ Plans the patrol with seeds 0..S-1 and prints the median (and range) of the plac
 (``patrol.placement_time``) and of the whole planning time, with the stations found; then
 runs the hybrid system on the seed-0 plan for every lap (``--laps`` overrides the mission's)
 and prints simulated seconds per wall-clock second, laps done and the rate summary.
+``--mission bench/maps/office-ring.yaml`` is the office floor of issue 12.5 (three rooms off
+a ring corridor, three supports), which no fixed placement serves: its lap is served in runs.
 """
 
 from __future__ import annotations
@@ -66,8 +68,14 @@ def main() -> None:
         for group in patrol.stations:
             where = ", ".join(f"{rid} ({x:.2f}, {y:.2f})"
                               for rid, (x, y) in zip(patrol.support, group.positions, strict=True))
-            print(f"  stations ({'fixed' if patrol.fixed else 'legs ' + str(group.legs)}): "
-                  f"{where}; lowest slack {group.slack:.3f}, travel {group.travel:.1f} m")
+            span = "fixed" if patrol.fixed else (f"lap {group.start:.1f}-{group.end or 0:.1f} m, "
+                                                 f"legs {group.legs}")
+            print(f"  stations ({span}): {where}; lowest slack {group.slack:.3f}, "
+                  f"travel {group.travel:.1f} m")
+        for group in patrol.approach:
+            print(f"  approach stations ({group.start:.1f}-{group.end or 0:.1f} m): "
+                  + ", ".join(f"{rid} ({x:.2f}, {y:.2f})" for rid, (x, y) in
+                              zip(patrol.support, group.positions, strict=True)))
         wp = WaypointSchedule.from_plan(plans[0])
         team = make_team("hybrid", mission, wp)
         task = resolve_task(mission)

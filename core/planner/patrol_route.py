@@ -194,24 +194,24 @@ def _dedupe(path: FloatArray) -> FloatArray:
 
 
 class Geodesics:
-    """Shortest-path distances inside a region to fixed targets, from any source.
+    """Shortest-path distances inside a region, from any source to sets of targets.
 
-    A visibility graph on the region's reflex vertices (built once, with which vertices
-    every target sees), then per source: the vertices and targets it sees, Dijkstra, and
-    for each target the best vertex it sees (or the straight line). A source outside the
-    region is first moved onto it (the distance moved is added). Unreachable targets get
-    ``inf``.
+    A visibility graph on the region's reflex vertices (built once per part), which vertices
+    every target of a set sees (built once per set, kept under its name), then per source:
+    the vertices and targets it sees, and for each target the best vertex it sees (or the
+    straight line). A source outside the region is first moved onto it (the distance moved
+    is added). Unreachable targets get ``inf``.
     """
 
-    def __init__(self, region: BaseGeometry, targets: FloatArray) -> None:
-        """Build the graph of ``region`` (its part nearest to each source is used later)."""
+    def __init__(self, region: BaseGeometry) -> None:
+        """Take the region (its part nearest to each source is used)."""
         self.parts = [g for g in shapely.get_parts(region)
                       if isinstance(g, Polygon) and not g.is_empty]
-        self.targets = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
-        self._graphs: dict[int, tuple[FloatArray, BaseGeometry, FloatArray, FloatArray]] = {}
+        self._graphs: dict[int, tuple[FloatArray, BaseGeometry, FloatArray]] = {}
+        self._seen: dict[tuple[int, str], FloatArray] = {}
 
-    def _graph(self, k: int) -> tuple[FloatArray, BaseGeometry, FloatArray, FloatArray]:
-        """Part k's reflex vertices, its fattened polygon, vertex distances, target costs."""
+    def _graph(self, k: int) -> tuple[FloatArray, BaseGeometry, FloatArray]:
+        """Part k's reflex vertices, its fattened polygon and the vertices' distances."""
         if k not in self._graphs:
             part = self.parts[k]
             poly = orient(part, 1.0)
@@ -230,17 +230,36 @@ class Geodesics:
             w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
             graph = coo_matrix((w[ok], (i[ok], j[ok])), shape=(n, n)).tocsr()
             between = dijkstra(graph, directed=False) if n else np.zeros((0, 0))
-            tg = self.targets
-            ti, ni = np.repeat(np.arange(len(tg)), n), np.tile(np.arange(n), len(tg))
-            seen = shapely.covered_by(shapely.linestrings(np.stack([tg[ti], nodes[ni]], axis=1)),
-                                      fat)
-            last = np.full(len(ti), np.inf)
-            last[seen] = np.linalg.norm(tg[ti[seen]] - nodes[ni[seen]], axis=1)
-            self._graphs[k] = (nodes, fat, between, last.reshape(len(tg), n))
+            self._graphs[k] = (nodes, fat, between)
         return self._graphs[k]
 
-    def from_source(self, source: FloatArray) -> FloatArray:
-        """(T,) shortest-path metres from ``source`` to every target."""
+    def _costs(self, k: int, targets: FloatArray, name: str | None) -> FloatArray:
+        """(T, V) metres from every target to every vertex it sees (inf where it does not)."""
+        key = (k, name) if name is not None else None
+        if key is not None and key in self._seen:
+            return self._seen[key]
+        nodes, fat, _ = self._graph(k)
+        n = len(nodes)
+        ti, ni = np.repeat(np.arange(len(targets)), n), np.tile(np.arange(n), len(targets))
+        seen = shapely.covered_by(shapely.linestrings(np.stack([targets[ti], nodes[ni]], axis=1)),
+                                  fat)
+        cost = np.full(len(ti), np.inf)
+        cost[seen] = np.linalg.norm(targets[ti[seen]] - nodes[ni[seen]], axis=1)
+        out = cost.reshape(len(targets), n)
+        if key is not None:
+            self._seen[key] = out
+        return out
+
+    def distances(self, source: FloatArray, targets: FloatArray, name: str | None = None
+                  ) -> FloatArray:
+        """(T,) shortest-path metres from ``source`` to every target.
+
+        Args:
+            source: (2,) where the paths start.
+            targets: (T, 2) where they end.
+            name: give the same name to the same targets to reuse what they see.
+        """
+        tg = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
         src = np.asarray(source, dtype=np.float64).reshape(2)
         k = int(np.argmin([shapely.distance(g, shapely.points(src)) for g in self.parts]))
         part = self.parts[k]
@@ -249,25 +268,17 @@ class Geodesics:
             near = np.asarray(part.exterior.interpolate(part.exterior.project(
                 shapely.points(src))).coords[0])
             extra, src = float(np.linalg.norm(near - src)), near
-        nodes, fat, between, last = self._graph(k)
-        to_nodes = np.full(len(nodes), np.inf)
-        if len(nodes):
-            sees = shapely.covered_by(shapely.linestrings(np.stack(
-                [np.broadcast_to(src, nodes.shape), nodes], axis=1)), fat)
-            to_nodes[sees] = np.linalg.norm(nodes[sees] - src, axis=1)
-            to_nodes = np.min(to_nodes[:, None] + between, axis=0)
-        direct = np.full(len(self.targets), np.inf)
+        nodes, fat, between = self._graph(k)
+        direct = np.full(len(tg), np.inf)
         sees = shapely.covered_by(shapely.linestrings(np.stack(
-            [np.broadcast_to(src, self.targets.shape), self.targets], axis=1)), fat)
-        direct[sees] = np.linalg.norm(self.targets[sees] - src, axis=1)
-        via = np.min(to_nodes[None] + last, axis=1) if len(nodes) else direct
+            [np.broadcast_to(src, tg.shape), tg], axis=1)), fat)
+        direct[sees] = np.linalg.norm(tg[sees] - src, axis=1)
+        if not len(nodes):
+            return np.asarray(direct + extra, dtype=np.float64)
+        to_nodes = np.full(len(nodes), np.inf)
+        sees = shapely.covered_by(shapely.linestrings(np.stack(
+            [np.broadcast_to(src, nodes.shape), nodes], axis=1)), fat)
+        to_nodes[sees] = np.linalg.norm(nodes[sees] - src, axis=1)
+        to_nodes = np.min(to_nodes[:, None] + between, axis=0)
+        via = np.min(to_nodes[None] + self._costs(k, tg, name), axis=1)
         return np.asarray(np.minimum(direct, via) + extra, dtype=np.float64)
-
-
-def geodesic_distances(region: BaseGeometry, source: FloatArray, targets: FloatArray
-                       ) -> FloatArray:
-    """Shortest-path distances inside ``region`` from ``source`` to every target (T, 2).
-
-    See :class:`Geodesics` (which reuses its graph for many sources).
-    """
-    return Geodesics(region, targets).from_source(source)

@@ -45,7 +45,7 @@ from commsnav.core.planner.placement_search import Choice, PlacementSearch, Rang
 from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
 
-FIXED_SHARE = 0.5  # of the placement budget, for one placement of the whole lap
+FIXED_SHARE = 0.35  # of the placement budget, for one placement of the whole lap
 REPAIR_MOVES = 4  # climb moves that try to extend a run
 LOOKAHEAD = 5.0  # m a new run's placement is first asked to serve
 HANDOVER_BACK = 10.0  # m back along a run where the next placement may take over

@@ -36,12 +36,7 @@ from scipy.optimize import linear_sum_assignment
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.goal import path_corners, point_at, relay_arcs, shortest_path
-from commsnav.core.planner.patrol_route import (
-    PATH_TOL,
-    Geodesics,
-    PatrolRoute,
-    geodesic_distances,
-)
+from commsnav.core.planner.patrol_route import PATH_TOL, Geodesics, PatrolRoute
 from commsnav.core.planner.placement import (
     CANDIDATE_SPACING,
     Clearance,
@@ -106,7 +101,7 @@ class PlacementSearch:
         self._front: list[int] = []
         self._distances: dict[tuple[float, float], FloatArray] = {}
         self._region = mission.map.eroded(float(validity.radius.max()) + PATH_TOL)
-        self._geodesics = Geodesics(self._region, candidates)
+        self._geodesics = Geodesics(self._region)
         statics = [i for i in range(len(self.base)) if i not in mission.mobile]
         ends = [f.destination for f in validity.solver.spec.flows if f.destination in statics]
         self._anchor = self.base[ends[0] if ends else statics[0]] if statics else None
@@ -273,11 +268,28 @@ class PlacementSearch:
                     break
                 continue
             choice = moved
-            s = self.slacks(self.cand[list(choice)], coarse)
+            s = self._slacks_after(choice, coarse, s)
             made += 1
             if moves is not None and made >= moves:
                 break
         return Unserved(choice, int(coarse[int(np.argmin(s))]), late)
+
+    def _slacks_after(self, choice: Choice, coarse: IntArray, before: FloatArray) -> FloatArray:
+        """Slacks of a new placement at the coarse samples, solved where they matter.
+
+        The SOCP at the 2 * _WORK samples that were hardest before; if every other sample
+        is at least as high as their lowest (cheap checks), the lowest is exact and the
+        others keep their old values (only their order is used); else all are solved.
+        """
+        order = np.argsort(before, kind="stable")
+        head, rest = order[:2 * _WORK], order[2 * _WORK:]
+        out = before.copy()
+        out[head] = self.slacks(self.cand[list(choice)], coarse[head])
+        low = float(out[head].min())
+        if len(rest) and not self.above(choice, coarse[rest], low):
+            return self.slacks(self.cand[list(choice)], coarse)
+        out[rest] = np.maximum(out[rest], low)
+        return out
 
     def above(self, choice: Choice, idx: IntArray, level: float) -> bool:
         """Whether s >= level at every sample of idx (in order; stops at the first not)."""
@@ -383,7 +395,7 @@ class PlacementSearch:
         for o in np.asarray(origins, dtype=np.float64):
             key = (float(o[0]), float(o[1]))
             if key not in self._distances:
-                self._distances[key] = self._geodesics.from_source(o)
+                self._distances[key] = self._geodesics.distances(o, self.cand, "candidates")
             rows.append(self._distances[key])
         return np.stack(rows)
 
@@ -410,8 +422,8 @@ class PlacementSearch:
                 every = np.concatenate([self.coarse(self.samples(0, self.lap - 1)), self.coarse(
                     self.samples(self.lap, len(self.points) - 1))])
                 self._anchor_to = np.full(len(self.points), -np.inf)
-                self._anchor_to[every] = geodesic_distances(self._region, self._anchor,
-                                                            self.points[every])
+                self._anchor_to[every] = self._geodesics.distances(self._anchor,
+                                                                   self.points[every])
             far = self.points[idx][int(np.argmax(self._anchor_to[idx]))]
             path = shortest_path(self._region, self._anchor, far)
             length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
@@ -447,7 +459,7 @@ class PlacementSearch:
         if not idle:
             return []
         ends = np.vstack([self._anchor[None], self.cand[[here[j] for j in busy]]])
-        near = ends[int(np.argmin(geodesic_distances(self._region, far, ends)))]
+        near = ends[int(np.argmin(self._geodesics.distances(far, ends)))]
         path = shortest_path(self._region, near, far)
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
         out = []
