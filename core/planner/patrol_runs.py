@@ -45,7 +45,7 @@ from commsnav.core.planner.placement_search import Choice, PlacementSearch, Rang
 from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
 
-FIXED_SHARE = 0.35  # of the placement budget, for one placement of the whole lap
+FIXED_SHARE = 0.25  # of the placement budget, for one placement of the whole lap
 REPAIR_MOVES = 4  # climb moves that try to extend a run
 LOOKAHEAD = 5.0  # m a new run's placement is first asked to serve
 HANDOVER_BACK = 10.0  # m back along a run where the next placement may take over
@@ -261,7 +261,7 @@ def _result(search: PlacementSearch, route: PatrolRoute, support: tuple[int, ...
             first_choice = choice
         stations = search.cand[list(choice)]
         idx = search.samples(a, b)
-        slack = float(search.slacks(stations, idx).min())
+        slack = search.lowest(choice, idx)
         legs = _legs(route, idx[idx < search.lap])
         out.append(Placement(stations, a, b, legs, slack, search.cost(
             choice, search.travel(origins))))

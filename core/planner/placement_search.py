@@ -135,6 +135,26 @@ class PlacementSearch:
                         for m, var in zip(means, variances, strict=True)])
         return np.where(np.isfinite(out), out, -np.inf)
 
+    def lowest(self, choice: Choice, idx: IntArray) -> float:
+        """The exact lowest slack over samples idx, solved at the coarse ones only.
+
+        The SOCP at the coarse samples gives a candidate lowest; the cheap checks confirm
+        that every other sample is at least that high (else it is solved there too).
+        """
+        coarse = self.coarse(idx)
+        stations = self.cand[list(choice)]
+        low = float(self.slacks(stations, coarse).min())
+        rest = np.setdiff1d(idx, coarse)
+        while len(rest):
+            means, variances = self.v.channel.matrices_batch(self.formations(stations, rest))
+            ok = feasible_batch(self.v.solver, means, variances, low, stop_early=True)
+            if ok.all():
+                break
+            k = int(np.flatnonzero(~ok)[0])
+            low = min(low, float(self.slacks(stations, rest[k:k + 1])[0]))
+            rest = rest[k + 1:]
+        return low
+
     def low(self, choice: Choice, idx: IntArray) -> float:
         """The lowest slack of a placement over samples idx (-inf if not separated)."""
         if not self.separated(choice):
