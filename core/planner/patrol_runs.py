@@ -41,7 +41,8 @@ from commsnav.core.planner.placement import (
     Unserved,
     candidate_stations,
 )
-from commsnav.core.planner.placement_search import Choice, PlacementSearch, Ranges
+from commsnav.core.planner.placement_eval import Choice, Ranges
+from commsnav.core.planner.placement_search import PlacementSearch
 from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
 

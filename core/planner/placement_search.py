@@ -4,25 +4,28 @@ A run is a range of consecutive route samples (:mod:`.placement`). :meth:`Placem
 looks for a placement that serves it:
 
 1. seeds: the placements passed in (e.g. the previous run's), the supports where they are
-   (``origins``) and at their starts, k relays (k = 1..M) at the corners of, and evenly
-   spaced along, the shortest path from the flows' static end to the run's farthest sample
-   with the other supports where they are, and combinations of named-location candidates
-   when there are few; every seed is *repaired* first (a station not clear of the run's
-   route, or too close to another station, moves to the nearest candidate that is);
+   (``origins``) and at their starts; k relays (k = 1..M) at the corners of, and evenly
+   spaced along, the shortest path from the flows' static end to the run's farthest sample,
+   the other supports where they are; the chain of the supports where they are *extended*
+   towards that sample by the supports it can spare (:meth:`PlacementSearch._extensions`);
+   combinations of named-location candidates when there are few. Every seed is *repaired*
+   first (a station not clear of the run's route, or too close to another station, moves to
+   the nearest candidate that is); the cheapest serving seed (by travel) wins;
 2. if no seed serves the run, a compass *climb* from the best seeds on the lowest routing
    slack over the run's coarse samples: one station at a time moves to the candidate
    nearest to the point ``step`` metres away in one of 8 directions; the first move that
-   raises the lowest slack over the hardest samples, and then over all coarse ones, is
-   taken; the step halves from ``CLIMB_STEP`` to ``CANDIDATE_SPACING`` when none does.
+   lifts every coarse sample above the current lowest slack (+ ``CLIMB_GAIN``; tested with
+   the cheap checks, hardest samples first) is taken; the step halves from ``CLIMB_STEP``
+   to ``CANDIDATE_SPACING`` when none does.
 
-:meth:`PlacementSearch.descend` then lowers the travel of a serving placement: it moves one
-station at a time to the cheapest candidate (by its robot's shortest-path metres from where
-it was) that keeps the placement serving, re-assigns the robots (Hungarian), and repeats.
+:meth:`PlacementSearch.descend` then lowers the travel of a serving placement: per station,
+the candidates cheaper for its robot (shortest-path metres from where it was) are bisected
+for the cheapest that keeps the placement serving; robots are re-assigned (Hungarian), and
+it repeats until no station moves.
 
-Feasibility is decided lazily: a few recently failing samples, then one sample per metre
-and every route vertex, then all samples, each with one batched channel evaluation
-(``matrices_batch``) and the exact cheap checks (:func:`feasible_batch`). A placement is
-accepted only after the check of all samples. The search uses no randomness.
+Every evaluation is :class:`~.placement_eval.PlacementEval`'s (lazy feasibility with the
+exact cheap checks first); a placement is accepted only after the check of all samples of
+its run. The search uses no randomness.
 """
 
 from __future__ import annotations
@@ -34,181 +37,22 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
-from commsnav.core.planner.budget import Budget
 from commsnav.core.planner.goal import path_corners, point_at, relay_arcs, shortest_path
-from commsnav.core.planner.patrol_route import PATH_TOL, Geodesics, PatrolRoute
-from commsnav.core.planner.placement import (
-    CANDIDATE_SPACING,
-    Clearance,
-    Unserved,
-    leader_separation,
-)
-from commsnav.core.planner.validity import Validity
-from commsnav.core.routing.solver import feasible_batch
+from commsnav.core.planner.placement import CANDIDATE_SPACING, Unserved
+from commsnav.core.planner.placement_eval import Choice, PlacementEval, Ranges
 
-COARSE_STEP = 1.0  # m; the second stage of the lazy check
 CLIMB_STEP = 2.0  # m; the climb's first step
 CLIMB_SEEDS = 2  # seeds climbed from
 NAMED_SEEDS = 64  # combinations of named-location candidates tried at most
-_WORK = 8  # samples per batch of a threshold test (and seeds are first scored on)
+HARD = 8  # samples seeds are first scored on
 DESCENT_GAIN = 0.05  # m; a descent move must save this much travel
 CLIMB_GAIN = 1e-4  # a climb move must raise the lowest slack by this much
-_FRONT = 16  # recently failing samples checked first
 _ANGLES = np.arange(8) * (np.pi / 4)
 DIRECTIONS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=1)
 
-Choice = tuple[int, ...]  # candidate index per support robot
-Ranges = list[tuple[int, int]]  # runs of samples, (first, last) each
 
-
-class PlacementSearch:
-    """Placement search over a fixed candidate set (see the module docstring).
-
-    Attributes:
-        points: (P, 2) the lap's samples, then the approach's.
-        arc: (P,) distance of every sample along the lap (or the approach), m.
-        lap: number of lap samples (the approach's samples follow).
-        evaluations: feasibility evaluations so far.
-        budget: after its deadline a climb gives up (no placement found).
-        finish_by: after this budget's deadline a descent stops improving.
-    """
-
-    def __init__(self, validity: Validity, route: PatrolRoute, support: tuple[int, ...],
-                 candidates: FloatArray, budget: Budget) -> None:
-        """Precompute what every evaluation shares.
-
-        Args:
-            validity: the mission's validity checker (channel, solver, margin).
-            route: the patrol route and its samples.
-            support: indices of the support robots.
-            candidates: (C, 2) candidate stations.
-            budget: the time budget after which searches stop improving.
-        """
-        mission = validity.mission
-        self.v, self.route, self.support, self.cand = validity, route, support, candidates
-        self.budget = self.finish_by = budget
-        self.points = np.concatenate([route.samples, route.approach_samples])
-        self.lap = len(route.samples)
-        self._vertex = np.concatenate([route.vertex, route.approach_vertex])
-        self.arc = np.concatenate([route.sample_arc, route.approach_arc])
-        self.base = mission.starts.copy()
-        self.clearance = Clearance(candidates, self.points, np.array([self.lap]),
-                                   leader_separation(validity, support))
-        radius = np.array([r.radius for r in mission.spec.robots])
-        sep = max(mission.spec.planner.safe_distance, 2 * float(radius[list(support)].max()))
-        self.sep_ok = np.linalg.norm(candidates[:, None] - candidates[None], axis=2) >= sep
-        self.evaluations = 0
-        self._front: list[int] = []
-        self._distances: dict[tuple[float, float], FloatArray] = {}
-        self._region = mission.map.eroded(float(validity.radius.max()) + PATH_TOL)
-        self._geodesics = Geodesics(self._region)
-        statics = [i for i in range(len(self.base)) if i not in mission.mobile]
-        ends = [f.destination for f in validity.solver.spec.flows if f.destination in statics]
-        self._anchor = self.base[ends[0] if ends else statics[0]] if statics else None
-        self.starts = self.nearest_choice(self.base[list(support)])
-        self._anchor_to: FloatArray | None = None
-
-    # -- evaluations ----------------------------------------------------------------------
-
-    def formations(self, stations: FloatArray, idx: IntArray) -> FloatArray:
-        """Formations (B, N, 2) with the supports at ``stations``, the robot at samples idx."""
-        f = np.repeat(self.base[None], len(idx), axis=0)
-        f[:, list(self.support)] = stations
-        f[:, self.route.robot] = self.points[idx]
-        return f
-
-    def first_failure(self, choice: Choice, idx: IntArray) -> int | None:
-        """The first sample of ``idx`` whose routing is infeasible, None if all are feasible."""
-        if len(idx) == 0:
-            return None
-        self.evaluations += 1
-        means, variances = self.v.channel.matrices_batch(self.formations(self.cand[list(choice)],
-                                                                         idx))
-        ok = feasible_batch(self.v.solver, means, variances, self.v.margin, stop_early=True)
-        bad = np.flatnonzero(~ok)
-        return int(idx[bad[0]]) if bad.size else None
-
-    def slacks(self, stations: FloatArray, idx: IntArray) -> FloatArray:
-        """Routing slack s (SOCP) at the samples idx; -inf where the solver fails."""
-        means, variances = self.v.channel.matrices_batch(self.formations(stations, idx))
-        out = np.array([self.v.solver.solve(m, var, self.v.margin).slack
-                        for m, var in zip(means, variances, strict=True)])
-        return np.where(np.isfinite(out), out, -np.inf)
-
-    def lowest(self, choice: Choice, idx: IntArray) -> float:
-        """The exact lowest slack over samples idx, solved at the coarse ones only.
-
-        The SOCP at the coarse samples gives a candidate lowest; the cheap checks confirm
-        that every other sample is at least that high (else it is solved there too).
-        """
-        coarse = self.coarse(idx)
-        stations = self.cand[list(choice)]
-        low = float(self.slacks(stations, coarse).min())
-        rest = np.setdiff1d(idx, coarse)
-        while len(rest):
-            means, variances = self.v.channel.matrices_batch(self.formations(stations, rest))
-            ok = feasible_batch(self.v.solver, means, variances, low, stop_early=True)
-            if ok.all():
-                break
-            k = int(np.flatnonzero(~ok)[0])
-            low = min(low, float(self.slacks(stations, rest[k:k + 1])[0]))
-            rest = rest[k + 1:]
-        return low
-
-    def low(self, choice: Choice, idx: IntArray) -> float:
-        """The lowest slack of a placement over samples idx (-inf if not separated)."""
-        if not self.separated(choice):
-            return -math.inf
-        self.evaluations += 1
-        return float(self.slacks(self.cand[list(choice)], idx).min())
-
-    def separated(self, choice: Choice) -> bool:
-        """Whether the stations keep the robots' separation from one another."""
-        c = list(choice)
-        return bool(self.sep_ok[np.ix_(c, c)].sum() == len(c) ** 2 - len(c))
-
-    def serves(self, choice: Choice, idx: IntArray, coarse: IntArray) -> bool:
-        """Lazy feasibility: recent failures, then the coarse samples, then all of ``idx``.
-
-        The caller checks that the stations are clear of the route and separated.
-        """
-        members = set(idx.tolist())
-        front = np.array([s for s in self._front if s in members], dtype=np.int64)
-        for stage in (front, coarse, idx):
-            fail = self.first_failure(choice, stage)
-            if fail is not None:
-                self._remember(fail)
-                return False
-        return True
-
-    def _remember(self, sample: int) -> None:
-        if sample in self._front:
-            self._front.remove(sample)
-        self._front = [sample, *self._front][:_FRONT]
-
-    def samples(self, first: int, last: int) -> IntArray:
-        """The sample indices of a run."""
-        return np.arange(first, last + 1, dtype=np.int64)
-
-    def coarse(self, idx: IntArray) -> IntArray:
-        """One sample per COARSE_STEP metres of the run, its ends and every route vertex."""
-        step = np.floor(self.arc[idx] / COARSE_STEP)
-        keep = np.concatenate([[True], np.diff(step) > 0]) | self._vertex[idx]
-        keep[-1] = True
-        return np.asarray(idx[keep], dtype=np.int64)
-
-    # -- the search -----------------------------------------------------------------------
-
-    def scope(self, ranges: Ranges) -> tuple[IntArray, IntArray, BoolArray]:
-        """The samples, coarse samples and clear candidates of some runs (first, last)."""
-        idx = np.concatenate([self.samples(a, b) for a, b in ranges])
-        coarse = np.concatenate([self.coarse(self.samples(a, b)) for a, b in ranges])
-        allowed = np.logical_and.reduce([self.clearance.allowed(a, b) for a, b in ranges])
-        return idx, coarse, np.asarray(allowed)
-
-    def fits(self, choice: Choice, allowed: BoolArray) -> bool:
-        """Whether the stations are clear of the route (``allowed``) and separated."""
-        return bool(allowed[list(choice)].all()) and self.separated(choice)
+class PlacementSearch(PlacementEval):
+    """Placement search over a fixed candidate set (see the module docstring)."""
 
     def find(self, ranges: Ranges, origins: FloatArray, seeds: list[Choice]
              ) -> Choice | Unserved:
@@ -232,7 +76,7 @@ class PlacementSearch:
         if not unique:
             return Unserved(self.starts, int(idx[-1]), self.budget.expired("placement"))
         hard = np.unique(np.concatenate([
-            coarse[np.linspace(0, len(coarse) - 1, min(len(coarse), _WORK)).astype(np.int64)],
+            coarse[np.linspace(0, len(coarse) - 1, min(len(coarse), HARD)).astype(np.int64)],
             np.array([s for s in self._front if s in set(idx.tolist())], dtype=np.int64)]))
         ranked = sorted(unique, key=lambda s: -self.low(s, hard))
         best: Unserved | None = None
@@ -297,12 +141,12 @@ class PlacementSearch:
     def _slacks_after(self, choice: Choice, coarse: IntArray, before: FloatArray) -> FloatArray:
         """Slacks of a new placement at the coarse samples, solved where they matter.
 
-        The SOCP at the 2 * _WORK samples that were hardest before; if every other sample
+        The SOCP at the 2 * HARD samples that were hardest before; if every other sample
         is at least as high as their lowest (cheap checks), the lowest is exact and the
         others keep their old values (only their order is used); else all are solved.
         """
         order = np.argsort(before, kind="stable")
-        head, rest = order[:2 * _WORK], order[2 * _WORK:]
+        head, rest = order[:2 * HARD], order[2 * HARD:]
         out = before.copy()
         out[head] = self.slacks(self.cand[list(choice)], coarse[head])
         low = float(out[head].min())
@@ -310,19 +154,6 @@ class PlacementSearch:
             return self.slacks(self.cand[list(choice)], coarse)
         out[rest] = np.maximum(out[rest], low)
         return out
-
-    def above(self, choice: Choice, idx: IntArray, level: float) -> bool:
-        """Whether s >= level at every sample of idx (in order; stops at the first not)."""
-        if not self.separated(choice):
-            return False
-        self.evaluations += 1
-        for lo in range(0, len(idx), _WORK):  # small batches: most trials fail early
-            part = idx[lo:lo + _WORK]
-            means, variances = self.v.channel.matrices_batch(
-                self.formations(self.cand[list(choice)], part))
-            if not feasible_batch(self.v.solver, means, variances, level, stop_early=True).all():
-                return False
-        return True
 
     def _move(self, choice: Choice, order: IntArray, step: float, allowed: BoolArray,
               hardest: IntArray, level: float) -> Choice | None:
@@ -384,8 +215,6 @@ class PlacementSearch:
                     break
         return choice
 
-    # -- seeds, repair, travel ------------------------------------------------------------
-
     def repair(self, choice: Choice, allowed: BoolArray) -> Choice | None:
         """Stations not clear of the run, or too close to another, moved to the nearest fit."""
         out = list(choice)
@@ -403,33 +232,6 @@ class PlacementSearch:
             out[slot] = int(pool[int(np.argmin(np.linalg.norm(self.cand[pool] - self.cand[c],
                                                                axis=1)))])
             used.append(out[slot])
-        return tuple(out)
-
-    def nearest_choice(self, points: FloatArray) -> Choice:
-        """The nearest candidate to every point."""
-        return tuple(int(np.argmin(np.linalg.norm(self.cand - p, axis=1))) for p in points)
-
-    def travel(self, origins: FloatArray) -> FloatArray:
-        """(M, C) shortest-path metres from every origin to every candidate (cached)."""
-        rows = []
-        for o in np.asarray(origins, dtype=np.float64):
-            key = (float(o[0]), float(o[1]))
-            if key not in self._distances:
-                self._distances[key] = self._geodesics.distances(o, self.cand, "candidates")
-            rows.append(self._distances[key])
-        return np.stack(rows)
-
-    def cost(self, choice: Choice, travel: FloatArray) -> float:
-        """Total travel of a choice."""
-        return float(travel[np.arange(len(choice)), list(choice)].sum())
-
-    def assign(self, choice: Choice, travel: FloatArray) -> Choice:
-        """The same stations, robots re-assigned to them with the least total travel."""
-        cost = travel[:, list(choice)]
-        rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, 1e9))
-        out = [0] * len(choice)
-        for r, c in zip(rows, cols, strict=True):
-            out[r] = choice[c]
         return tuple(out)
 
     def _seeds(self, idx: IntArray, origins: FloatArray, travel: FloatArray,
