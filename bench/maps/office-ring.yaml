@@ -17,3 +17,5 @@ flows:
 task:
   patrol: {robot: leader, sequence: [A, B, C], laps: 2}
 channel: {model: fink, l0_dbm: -43.0, variance: saturating, wall_loss_db: 6.0}
+simulation:
+  duration: 2000.0
