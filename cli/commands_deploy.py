@@ -9,6 +9,7 @@ kept). See docs/deploy.md.
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from datetime import datetime
@@ -18,11 +19,13 @@ from typing import Annotated, Any, NoReturn
 
 import typer
 
-from commsnav.cli import common
+from commsnav.cli import common, interrupts
 from commsnav.cli.common import console, err_console
 from commsnav.cli.deploy_live import LiveView
+from commsnav.core import safeio
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner.plan import Plan
 from commsnav.deploy.agent import Agent, TrafficOptions, plan_of
@@ -33,6 +36,7 @@ from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import Clock, MonotonicClock, ScaledClock
 from commsnav.drivers.keyfile import new_key, read_key
 from commsnav.runlog.plans import read_plan
+from commsnav.runlog.rundir import check_run_dir, prepare_run_dir
 
 MissionArg = Annotated[
     str | None, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
@@ -54,6 +58,10 @@ def deploy(
         Path | None,
         typer.Option("--plan", help="plan.json: the base dispatches it; a robot given it runs it at once."),
     ] = None,
+    ignore_digest: Annotated[
+        bool, typer.Option("--ignore-digest", help="Accept a --plan made from other mission or map "
+                           "bytes if its robots, starts, flows, channel and task kind match.")
+    ] = False,
     base: Annotated[
         bool,
         typer.Option(
@@ -77,11 +85,15 @@ def deploy(
     ] = "odometry",
     duration: Annotated[
         float | None,
-        typer.Option("--duration", min=0.1, help="Mission seconds to run (default: the mission's)."),
+        typer.Option("--duration", min=0.1, max=MAX_SIMULATED_SECONDS, callback=common.check_finite,
+                     help="Mission seconds to run, at most a day (default: the mission's)."),
     ] = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", help="Log directory (default runs/deploy-...).")
     ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Rehearsal: replace the run that -o DIR holds already.")
+    ] = False,
     dry_run: Annotated[
         bool,
         typer.Option(
@@ -90,22 +102,28 @@ def deploy(
             "robot, emulated radios, motor controllers and channel.",
         ),
     ] = False,
-    heading: Annotated[float, typer.Option("--heading", help="Initial heading for odometry, rad.")] = 0.0,
-    radio_baud: Annotated[int, typer.Option("--radio-baud", help="XBee baud rate (its BD).")] = 115200,
-    motors_baud: Annotated[int, typer.Option("--motors-baud", help="RoboClaw baud rate.")] = 38400,
+    heading: Annotated[float, typer.Option("--heading", min=-100.0, max=100.0, callback=common.check_finite,
+                                           help="Initial heading for odometry, rad.")] = 0.0,
+    radio_baud: Annotated[int, typer.Option("--radio-baud", min=1200, max=4_000_000,
+                                            help="XBee baud rate (its BD).")] = 115200,
+    motors_baud: Annotated[int, typer.Option("--motors-baud", min=1200, max=4_000_000,
+                                             help="RoboClaw baud rate.")] = 38400,
     wiring: Annotated[
         str, typer.Option("--wiring", help="Channels of the LEFT,RIGHT wheels, '-' reverses: m1,m2, -m2,m1.")
     ] = "m1,m2",
     dispatch_timeout: Annotated[
-        float, typer.Option("--dispatch-timeout", min=1.0, help="Base: seconds to get every robot its plan.")
+        float, typer.Option("--dispatch-timeout", min=1.0, max=3600.0, callback=common.check_finite,
+                            help="Base: seconds to get every robot its plan.")
     ] = 60.0,
     lead: Annotated[
         float,
-        typer.Option("--lead", min=0.5, help="Base: seconds between the START broadcast and mission time 0."),
+        typer.Option("--lead", min=0.5, max=600.0, callback=common.check_finite,
+                     help="Base: seconds between the START broadcast and mission time 0."),
     ] = 2.0,
     packet_size: Annotated[
         int | None,
-        typer.Option("--packet-size", min=1, help="Data bytes per flow test packet (default: a full frame)."),
+        typer.Option("--packet-size", min=1, max=65536,
+                     help="Data bytes per flow test packet (default: a full frame)."),
     ] = None,
     flow_in: Annotated[
         list[str] | None,
@@ -123,19 +141,24 @@ def deploy(
     ] = None,
     loss: Annotated[
         float,
-        typer.Option("--loss", min=0.0, max=1.0, help="Dry run: extra chance an emulated frame is lost."),
+        typer.Option("--loss", min=0.0, max=1.0, callback=common.check_finite,
+                     help="Dry run: extra chance an emulated frame is lost."),
     ] = 0.0,
-    seed: Annotated[int, typer.Option("--seed", help="Dry run: seed of the emulated channel.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, max=common.SEED_MAX,
+                                      help="Dry run: seed of the emulated channel.")] = 0,
     time_scale: Annotated[
-        float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, help="Dry run: clock speed-up.")
+        float, typer.Option("--time-scale", min=0.1, max=20.0, hidden=True, callback=common.check_finite,
+                            help="Dry run: clock speed-up.")
     ] = 1.0,
     clock_scale: Annotated[
         float | None,
-        typer.Option("--clock-scale", hidden=True, help="Rehearsal robots: the shared clock's speed."),
+        typer.Option("--clock-scale", min=0.1, max=20.0, hidden=True, callback=common.check_finite,
+                     help="Rehearsal robots: the shared clock's speed."),
     ] = None,
     clock_origin: Annotated[
         float | None,
-        typer.Option("--clock-origin", hidden=True, help="Rehearsal robots: the shared clock's origin."),
+        typer.Option("--clock-origin", hidden=True, callback=common.check_finite,
+                     help="Rehearsal robots: the shared clock's origin."),
     ] = None,
 ) -> None:
     """Deploy a team: the base station (--base), one robot (--robot), or a rehearsal (--dry-run).
@@ -168,8 +191,10 @@ def deploy(
     seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     if dry_run:
-        out = output or Path("runs") / f"rehearsal-{loaded.name}-{stamp}"
-        plan = read_plan(plan_file, loaded) if plan_file is not None else _plan(loaded)
+        out = output or Path("runs") / safeio.safe_name(f"rehearsal-{loaded.name}-{stamp}")
+        check_run_dir(out, overwrite)
+        plan = read_plan(plan_file, loaded, ignore_digest) if plan_file is not None else _plan(loaded)
+        prepare_run_dir(out, overwrite)
         opts = RehearsalOptions(seconds, loss, seed, time_scale, lead, dispatch_timeout, packet_size)
         _finish(_rehearse(loaded, mission, plan, out, opts), out)
         return
@@ -190,10 +215,15 @@ def deploy(
         robot = robot or base_robot(loaded)
         if plan_file is None:
             _bad("the base station needs --plan plan.json (commsnav plan MISSION -o plan.json)")
-        plan = read_plan(plan_file, loaded)
+        plan = read_plan(plan_file, loaded, ignore_digest)
     elif robot is None:
         _bad("give --robot ID (the robot this agent drives), or --base at the access point")
-    out = output or Path("runs") / f"deploy-{loaded.name}-{robot}-{stamp}"
+    out = output or Path("runs") / safeio.safe_name(f"deploy-{loaded.name}-{robot}-{stamp}")
+    if os.path.lexists(out) and not out.is_dir():
+        _bad(f"-o {out} exists and is not a directory")
+    robot_plan = None
+    if not base and plan_file is not None:
+        robot_plan = plan_of(read_plan(plan_file, loaded, ignore_digest), loaded.index(robot))
     opts_hw = HardwareOptions(radio, motors, pose, heading, radio_baud, motors_baud, wires)
     hw = open_hardware(loaded, robot, opts_hw, clock, secret)
     meta = {"dry_run": clock_scale is not None, "hardware": hw.info}
@@ -224,9 +254,6 @@ def deploy(
                 ),
             )
         else:
-            robot_plan = (
-                None if plan_file is None else plan_of(read_plan(plan_file, loaded), loaded.index(robot))
-            )
             console.print(
                 f"{robot}: radio {radio} ({hw.radio.protocol_name}), motors {motors}, pose "
                 f"{hw.pose.name}; {'running its plan' if robot_plan else 'waiting for the base'}; "
@@ -352,7 +379,7 @@ def _finish(result: RunResult, out: Path) -> None:
         )
     if result.status == "interrupted":
         err_console.print(f"interrupted: motors stopped, log kept in {out}")
-        raise typer.Exit(common.EXIT_INTERRUPTED)
+        raise typer.Exit(interrupts.exit_code())
     if result.status == "failed":
         raise typer.Exit(common.EXIT_BAD_INPUT)
 
@@ -381,14 +408,20 @@ def _summary(agent: Agent, status: str, out: Path) -> None:
 
 
 def _handle_sigint(handler: Any) -> Any:
-    if threading.current_thread() is threading.main_thread():
-        return signal.signal(signal.SIGINT, handler)
-    return None
+    """Install ``handler`` for SIGINT and SIGTERM alike (counted for the exit code, 130 or 143)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def counted(signum: int, frame: FrameType | None) -> None:
+        interrupts.record(signum)
+        handler(signum, frame)
+
+    return {s: signal.signal(s, counted) for s in interrupts.SIGNALS}
 
 
 def _restore_sigint(previous: Any) -> None:
-    if previous is not None:
-        signal.signal(signal.SIGINT, previous)
+    for s, h in (previous or {}).items():
+        signal.signal(s, h)
 
 
 def _plan(loaded: Mission) -> Plan:

@@ -4,24 +4,26 @@
 (docs/run-format.md) with this robot's rows only; ``radio.csv`` has one row per round (who was
 heard, RSSI, frames sent, lateness) and ``flows.csv`` one row per flow per round (the packet
 counters of :class:`~.traffic.FlowTraffic`, the measured and the estimated rate). Every row is
-appended and flushed in the round that made it. A log directory that already holds a log (an
-agent restarted with the same ``-o``) is appended to, never overwritten.
+appended and flushed in the round that made it, as whole rows. A log directory that already
+holds a log (an agent restarted with the same ``-o``) is appended to, never overwritten: an
+incomplete last row is cut off first, and a file that is a link or not a regular file is
+refused.
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission.task import resolve_task
+from commsnav.core.safeio import RowFile
 from commsnav.deploy.traffic import FLOW_COLUMNS
-from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
+from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog, csv_text
 
 if TYPE_CHECKING:
     from commsnav.deploy.agent import Agent
@@ -30,15 +32,13 @@ RADIO_COLUMNS = ("t", "robot", "heard", "rssi_dbm", "chunks", "late")
 
 
 class _Csv:
-    def __init__(self, path: Path, header: tuple[str, ...]) -> None:
-        self.file: TextIO = path.open("a", newline="")
-        self.writer = csv.writer(self.file)
-        if path.stat().st_size == 0:
-            self.writer.writerow(header)
+    """A CSV that grows by whole rows (:class:`~commsnav.core.safeio.RowFile`, resumed)."""
 
-    def write(self, rows: list[list[Any]]) -> None:
-        self.writer.writerows(rows)
-        self.file.flush()
+    def __init__(self, path: Path, header: tuple[str, ...]) -> None:
+        self.file = RowFile(path, csv_text([header]), resume=True)
+
+    def write(self, rows: list[list[Any]], batch: int | None = None) -> None:
+        self.file.write(csv_text(rows), batch)
 
     def close(self) -> None:
         self.file.close()
@@ -50,7 +50,7 @@ class AgentLog:
     def __init__(self, directory: Path, agent: Agent, meta: dict[str, Any]) -> None:
         self.agent = agent
         self.directory = directory
-        self.run = RunLog(directory, agent.labels, self._meta(meta))
+        self.run = RunLog(directory, agent.labels, self._meta(meta), resume=True)
         self._radio = _Csv(directory / "radio.csv", RADIO_COLUMNS)
         self._flows = _Csv(directory / "flows.csv", FLOW_COLUMNS)
 

@@ -22,15 +22,15 @@ The base station is the access point's agent with extra duties (:class:`BaseStat
 
 from __future__ import annotations
 
-import csv
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any
 
 from commsnav.core.control.auth import OVERHEAD
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
+from commsnav.core.safeio import RowFile
 from commsnav.deploy.wire import (
     ALL,
     HELLO,
@@ -52,6 +52,7 @@ from commsnav.deploy.wire import (
 )
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.runlog.writer import csv_text
 
 if TYPE_CHECKING:
     from commsnav.deploy.agent import Agent
@@ -141,13 +142,9 @@ class BaseStation:
         baud = float(getattr(radio, "baud", 115200))
         self._frame_rate = baud / 10.0 / (radio.max_payload + FRAME_BYTES)  # frames/s the serial line carries
         self._budget, self._paced_at = 1.0, clock.now()
-        self._team_file: TextIO | None = None
-        self._team_csv: Any = None
-        if team_log is not None:
-            self._team_file = team_log.open("a", newline="")
-            self._team_csv = csv.writer(self._team_file)
-            if team_log.stat().st_size == 0:
-                self._team_csv.writerow(TEAM_COLUMNS)
+        self._team_file: RowFile | None = None
+        if team_log is not None:  # whole rows; a restarted base continues its team.csv
+            self._team_file = RowFile(team_log, csv_text([TEAM_COLUMNS]), resume=True)
 
     # --- before the start -------------------------------------------------------------
     def dispatch(self, timeout: float, stop: threading.Event | None = None, poll: float = 0.01) -> float:
@@ -343,10 +340,10 @@ class BaseStation:
             self.agent.stop_now(t, "the base station (key press)")
 
     def _log_status(self, lk: RobotLink, s: Status) -> None:
-        if self._team_csv is None or self._team_file is None:
+        if self._team_file is None:
             return
         heard = " ".join(f"{self.mission.ids[j]}:{h:.2f}" for j, h in enumerate(s.heard) if j != lk.index)
-        self._team_csv.writerow(
+        self._team_file.write(csv_text([
             [
                 round(s.t, 3),
                 lk.id,
@@ -358,5 +355,4 @@ class BaseStation:
                 " ".join(f"{m:.4f}" for m in s.margins),
                 heard,
             ]
-        )
-        self._team_file.flush()
+        ]))
