@@ -3,10 +3,9 @@
 # stations for the three support robots so that they barely move during the deployment.
 # Channel: L0 by the rule of docs/missions.md (the smallest L0 on a 1 dB grid from -53 dBm whose
 # seed-0 plan has a robust slack of at least twice the planning margin at its weakest waypoint):
-# -30 dBm (slack 0.136 there; from -49 to -43 dBm the patrol plans keep their weakest slack at
-# 0.05-0.06, and from -42 to -32 dBm no patrol was planned within the planner's time limit).
-# 6 dB per wall and the saturating variance as in levine-corner; before the shared medium the
-# mission had L0 = -43 dBm.
+# -37 dBm (slack 0.119 there; from -52 to -38 dBm the patrol plans keep their weakest slack at
+# 0.050-0.068, the placement holding a station at the margin). 6 dB per wall and the saturating
+# variance as in levine-corner; before the shared medium the mission had L0 = -43 dBm.
 name: levine-patrol
 description: Leader patrols A-B-C-D-E-B-C for 20 laps, streaming to the access point.
 map: ../maps/levine-grw.yaml
@@ -26,7 +25,7 @@ task:
     tolerance: 0.5
 channel:
   model: fink
-  l0_dbm: -30.0
+  l0_dbm: -37.0
   variance: saturating
   wall_loss_db: 6.0
 planner:
