@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
+from commsnav.core.metrics import RATE_TOLERANCE
 
 
 def time_below_near(
@@ -30,7 +31,7 @@ def time_below_near(
     out: dict[str, float] = {}
     if len(t) < 2:
         return out
-    below = r[:-1] < a_min
+    below = r[:-1] < a_min - RATE_TOLERANCE  # as flow_statistics: within rounding meets a_min
     dt = np.diff(t)[below]
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     nearest = np.argmin(np.linalg.norm(pos[:-1][below][:, None] - pts[None], axis=2), axis=1)
