@@ -36,12 +36,12 @@ from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.control.curator import CuratorState
 from commsnav.core.control.received import ReceivedMessage
+from commsnav.core.kinematics import centre_pose, point_of
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.deploy.agent_log import AgentLog
 from commsnav.deploy.traffic import FlowTraffic
 from commsnav.deploy.wire import FLOW, RUNNING, STATUS, STOP, RobotPlan, Status, Stop, WireError
-from commsnav.drivers.base import centre_pose, point_of
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
 from commsnav.drivers.radio import ControlFrame, RadioLink

@@ -18,9 +18,9 @@ import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.channel import ChannelModel
+from commsnav.core.kinematics import point_of
 from commsnav.core.mission import Mission
 from commsnav.core.sim.fading import ShadowingField, true_success
-from commsnav.drivers.base import point_of
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.testbed.world import KinematicWorld
 

@@ -62,6 +62,25 @@ class MetaOutcome(_Open):
     below_near: dict[str, dict[str, Seconds]] | None = None
 
 
+Count = Annotated[int, Field(ge=0, le=10**12)]
+
+
+class MetaCounters(_Open):
+    """One robot's medium counters (docs/run-format.md)."""
+
+    data_slots: Count = 0
+    control_slots: Count = 0
+    deferred: Count = 0
+    collisions: Count = 0
+    control_dropped: Count = 0
+
+
+class MetaMedium(_Open):
+    """The simulated medium's settings and counters (only the counters are read)."""
+
+    counters: dict[RobotId, MetaCounters] | None = None
+
+
 class RunMeta(_Open):
     """What a report reads from run.json."""
 
@@ -80,6 +99,7 @@ class RunMeta(_Open):
     final_t: Seconds | None = None
     final_formation: list[tuple[Finite, Finite]] | None = None
     final_alpha: list[list[list[Finite]]] | None = None
+    medium: MetaMedium | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> RunMeta:

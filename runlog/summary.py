@@ -38,10 +38,22 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "fraction_above": _mean_sd([f["fraction_above"] for f in flows]),
             "collisions": sum(int(o["collisions"]) for o in done),
             "a_min": sorted({f["a_min"] for f in flows}),
+            "control_share": _mean_sd([s for s in (_control_share(r) for r in runs) if s is not None]),
         }
         if any("below_near" in o for o in done):
             table[system]["below_near"] = _below_near(done)
     return table
+
+
+def _control_share(meta: dict[str, Any]) -> float | None:
+    """Share of a trial's transmissions that carried control frames (None without a medium)."""
+    medium = meta.get("medium")
+    counters = medium.get("counters") if isinstance(medium, dict) else None
+    if not isinstance(counters, dict) or not counters:
+        return None  # no medium, or a run.json checked by runlog.meta has none
+    control = sum(int(c.get("control_slots", 0)) for c in counters.values())
+    total = control + sum(int(c.get("data_slots", 0)) for c in counters.values())
+    return control / total if total else None
 
 
 def _below_near(outcomes: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

@@ -19,9 +19,13 @@ from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
+from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.runner import Tick, run_to_end, simulate
 from commsnav.core.sim.systems import SystemName, make_team
+from commsnav.core.sim.truth import TrueWorld
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
+
+MEDIUM_COLUMNS = MediumCounters.NAMES  # cumulative per robot, after the flows' columns
 
 ROWS_PER_WRITE = 10  # ticks buffered between appends (1 s of simulated time at 10 Hz)
 
@@ -45,7 +49,10 @@ def trial_seed(seed: int, trial: int) -> np.random.Generator:
 
 
 def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[list[Any]]:
-    """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`)."""
+    """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`).
+
+    The medium's counters (``MEDIUM_COLUMNS``) follow the flows' columns.
+    """
     rows = []
     for i, rid in enumerate(ids):
         row: list[Any] = [
@@ -55,6 +62,7 @@ def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[
         ]
         for k in range(tick.rates.shape[0]):
             row += [round(float(tick.rates[k]), 5), round(float(tick.margins[i, k]), 5)]
+        row += [int(getattr(tick.medium, name)[i]) for name in MEDIUM_COLUMNS]
         rows.append(row)
     return rows
 
@@ -92,14 +100,15 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
-    log = RunLog(Path(job.directory), flow_labels(mission), trial_meta(mission, plan, job.system, job.trial,
-                                                                       job.seed))
+    meta = trial_meta(mission, plan, job.system, job.trial, job.seed)
+    log = RunLog(Path(job.directory), flow_labels(mission), meta, extra_columns=MEDIUM_COLUMNS)
     return execute_trial(mission, plan, job.system, job.trial, job.seed, job.duration, log)
 
 
 def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, seed: int) -> dict[str, Any]:
-    """What run.json says about a trial before it runs."""
+    """What run.json says about a trial before it runs, the world it will meet included."""
     labels = flow_labels(mission)
+    sim = mission.spec.simulation
     return {
         "mission": mission.name, "mission_file": mission.source, "mission_digest": mission.digest,
         "system": system,
@@ -111,6 +120,12 @@ def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, see
         "robots": [{"id": r.id, "role": r.role} for r in mission.spec.robots],
         "task_robot": mission.ids[resolve_task(mission).robots[0]],
         "window": mission.spec.simulation.window,
+        # the trial's first draws, the same for every system (execute_trial draws them again)
+        "world": TrueWorld.create(mission, trial_seed(seed, trial)).record(),
+        "medium": {**sim.medium.model_dump(), "ideal_control": sim.control_is_ideal,
+                   "packet_rate": sim.packet_rate},
+        "kinematics": sim.kinematics.model_dump(),
+        "localisation": sim.localisation.model_dump(),
     }
 
 
@@ -137,7 +152,9 @@ def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, 
     error: dict[str, Any] | None = None
     try:
         team = make_team(system, mission, WaypointSchedule.from_plan(plan))
-        result = run_to_end(simulate(mission, team, trial_seed(seed, trial), duration), recorder.on_tick)
+        rng = trial_seed(seed, trial)
+        world = TrueWorld.create(mission, rng)  # drawn first: every system of the trial meets it
+        result = run_to_end(simulate(mission, team, rng, duration, world=world), recorder.on_tick)
         outcome = result.to_dict()
         if mission.spec.task.patrol is not None:
             outcome["below_near"] = _below_near(mission, task, recorder.track)
@@ -162,6 +179,8 @@ def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, 
     final = {} if last is None else {
         "final_formation": last.positions, "final_alpha": last.alpha, "final_t": last.t
     }
+    if last is not None and "medium" in log.meta:
+        log.meta["medium"]["counters"] = last.medium.per_robot(ids)
     extra = {"error": error} if error else {}
     for attempt in range(2):  # a first signal that lands in finish() must not lose the record
         try:

@@ -25,12 +25,12 @@ ROUTE_COLUMNS = ("t", "flow", "source", "target", "alpha")
 ROUTE_THRESHOLD = 0.01  # routing shares below this are not logged
 
 
-def columns(flow_labels: Sequence[str]) -> list[str]:
-    """CSV columns: the base ones, then per flow its delivered rate and believed margin."""
+def columns(flow_labels: Sequence[str], extra: Sequence[str] = ()) -> list[str]:
+    """CSV columns: the base ones, per flow its delivered rate and believed margin, then ``extra``."""
     cols = list(BASE_COLUMNS)
     for label in flow_labels:
         cols += [f"rate_{label}", f"margin_{label}"]
-    return cols
+    return cols + list(extra)
 
 
 def versions() -> dict[str, str]:
@@ -51,7 +51,8 @@ class RunLog:
     for a robot agent restarted into its own directory) and grow by whole rows,
     flushed as they come and fsynced every ``SYNC_EVERY`` writes, so
     nothing written is lost when the process dies and a full disk never leaves half a row.
-    ``run.json`` is replaced atomically each time it is written.
+    ``run.json`` is replaced atomically each time it is written. ``extra_columns`` follow the
+    flows' columns (the simulator's medium counters).
 
     Raises:
         DataError: the directory cannot be created, a log file exists already, or a write
@@ -61,14 +62,14 @@ class RunLog:
     SYNC_EVERY = 20
 
     def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any],
-                 resume: bool = False) -> None:
+                 resume: bool = False, extra_columns: Sequence[str] = ()) -> None:
         self.directory = directory
         safeio.make_dirs(directory)
         self.csv_path = directory / "log.csv"
         self.routes_path = directory / "routes.csv"
         self.json_path = directory / "run.json"
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
-        self._cols = columns(flow_labels)
+        self._cols = columns(flow_labels, extra_columns)
         self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]), resume)
         self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]), resume)
         self._writes = 0

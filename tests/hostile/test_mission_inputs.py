@@ -219,14 +219,16 @@ def test_bounds_are_in_the_json_schema(run_cli):
 def _numeric_fields():
     from pydantic import BaseModel
 
-    from commsnav.core.mission import spec
+    from commsnav.core.mission import spec, world_spec
 
-    for name in dir(spec):
-        model = getattr(spec, name)
-        if isinstance(model, type) and issubclass(model, BaseModel) and model.__module__ == spec.__name__:
-            for field, info in model.model_fields.items():
-                if info.annotation in (float, int):
-                    yield model, field, info
+    for module in (spec, world_spec):
+        for name in dir(module):
+            model = getattr(module, name)
+            ours = isinstance(model, type) and model.__module__ == module.__name__
+            if ours and issubclass(model, BaseModel):
+                for field, info in model.model_fields.items():
+                    if info.annotation in (float, int):
+                        yield model, field, info
 
 
 def test_every_number_of_the_schema_is_bounded_and_documented():
