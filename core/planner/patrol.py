@@ -34,6 +34,7 @@ import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
+from commsnav.core.metrics import path_length
 from commsnav.core.mission import Mission
 from commsnav.core.planner import placement as pl
 from commsnav.core.planner import routes, rrt, waypoints
@@ -144,14 +145,14 @@ def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator,
     t_rrt = budget.now()
     tick("shortcut")
     path = np.stack(prefix)
-    raw = rrt.path_length(path)
+    raw = path_length(path)
     path = rrt.shortcut(path, validity, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("shortcut"))
     t_short = budget.now()
     tick("waypoints")
     pre = waypoints.make_waypoints(path, validity, mission.spec.planner.waypoint_step)
     one = waypoints.make_waypoints(lap, validity, mission.spec.planner.waypoint_step)
     wps, patrol = _repeat(mission, route, placed, pre, one, lap, spans, t_place - t_chart)
-    lengths = (rrt.path_length(path), rrt.path_length(lap) * patrol.laps)
+    lengths = (path_length(path), path_length(lap) * patrol.laps)
     return PatrolOutcome(
         wps, patrol, tuple(checkers),
         (t_chart - t0, t_place - t_chart, t_rrt - t_place, t_short - t_rrt),

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from commsnav.core.errors import MissionError, PlanningError
+from commsnav.core.metrics import path_length
 from commsnav.core.mission import Mission
 from commsnav.core.planner import goal, patrol, prioritized, routes, rrt, waypoints
 from commsnav.core.planner.budget import Budget, Clock
@@ -155,7 +156,7 @@ def plan_mission(mission: Mission, *, rng: np.random.Generator | None = None,
     times.rrt = budget.now()
 
     tick("shortcut", True)
-    raw_length = rrt.path_length(path)
+    raw_length = path_length(path)
     extra = budget.seconds(settings.simplify_time) if settings.simplify_time > 0 else None
     path = rrt.shortcut(path, validity, gen, SHORTCUT_ATTEMPTS, extra,
                         tick=lambda: tick("shortcut"))
@@ -167,7 +168,7 @@ def plan_mission(mission: Mission, *, rng: np.random.Generator | None = None,
         validity, checkers, budget,
         (times.chart - times.start, times.goal - times.chart, times.rrt - times.goal,
          times.shortcut - times.rrt),
-        goals.slack, rrt.path_length(path), raw_length)
+        goals.slack, path_length(path), raw_length)
     tick("done", True)
     return assemble(mission, validity, wps, stats, algo, seed, limit)
 

@@ -310,8 +310,3 @@ def shortcut(path: FloatArray, validity: Validity, rng: np.random.Generator,
         else:
             failed += 1
     return np.stack(pts)
-
-
-def path_length(path: FloatArray) -> float:
-    """Total distance travelled by all robots along a path of formations (P, N, 2)."""
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
