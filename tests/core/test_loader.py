@@ -36,6 +36,9 @@ EXPECTED = {
     "static_task_robot.yaml": ("task.goals[0].robot", "static"),
     "goals_and_patrol.yaml": ("task", "exactly one"),
     "channel_bad_order.yaml": ("channel", "l < u"),
+    # issue 17's survivors: a named location in a wall was accepted; l == u divided by zero later
+    "location_in_wall.yaml": ("task.goals[0].at", "not in free space"),
+    "channel_equal_bounds.yaml": ("channel", "l < u"),
 }
 
 
@@ -52,7 +55,8 @@ def test_bad_mission_names_file_key_and_expectation(name):
     err = info.value
     assert err.key_path == key
     assert words in err.detail
-    assert Path(err.file).name in (name, "not-an-image.yaml", "missing-image.yaml", "self-intersecting.yaml")
+    assert Path(err.file).name in (name, "not-an-image.yaml", "missing-image.yaml", "self-intersecting.yaml",
+                                  "location-in-wall.yaml")
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
