@@ -1,0 +1,168 @@
+"""Mutation testing of core/ with cosmic-ray, one module at a time with its own test subset.
+
+Not part of CI (minutes to hours). Needs the ``mutation`` extra (``pip install -e '.[mutation]'``).
+
+Every run works on a private copy of the repository in a temporary directory, never on the
+work tree: cosmic-ray mutates the source file on disk, and a mutant left behind by a killed
+run must not end up in a commit. The copy is imported through a small shim on PYTHONPATH
+(``commsnav/<package>`` -> the copy's folders) that takes precedence over the editable
+install, so the tests exercise the mutated file.
+
+Usage::
+
+    nice -n 19 .venv/bin/python bench/mutation.py                 # every module in TARGETS
+    nice -n 19 .venv/bin/python bench/mutation.py core/sim/world.py core/metrics.py
+    nice -n 19 .venv/bin/python bench/mutation.py --list           # the targets and test subsets
+
+For each module it writes ``<out>/<module>.sqlite`` (the cosmic-ray session),
+``<out>/<module>.survivors.txt`` (every surviving mutant as a diff) and appends a line to
+``<out>/scores.tsv``: module, mutants, killed, survived, incompetent (a mutant that cannot
+run: a timeout or an import error counts as killed, as cosmic-ray does), score in %.
+The default ``<out>`` is ``bench/out/mutation`` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("cli", "core", "deploy", "drivers", "maps", "missions", "runlog")
+
+# module -> the tests that guard it (kept small: every mutant runs them once, stopping at the
+# first failure).
+TARGETS: dict[str, list[str]] = {
+    "core/sim/world.py": ["tests/core/sim/test_world_settle.py"],
+    "core/sim/network.py": ["tests/core/sim/test_network.py"],
+    "core/metrics.py": ["tests/core/test_metrics.py"],
+    "core/routing/spec.py": ["tests/core/test_routing.py", "tests/core/test_routing_checks.py"],
+    "core/routing/solver.py": ["tests/core/test_routing.py"],
+    "core/routing/oracle.py": ["tests/core/test_routing.py"],
+    "core/routing/checks.py": ["tests/core/test_routing_checks.py"],
+    "core/control/controller.py": ["tests/core/control/test_controller.py"],
+}
+
+
+def make_copy(dest: Path) -> Path:
+    """Copy the repository's work tree (without .git, venvs and caches) and build the shim."""
+    ignore = shutil.ignore_patterns(".git", ".venv", "__pycache__", ".hypothesis", ".mypy_cache",
+                                    ".ruff_cache", ".pytest_cache", "out", "*.egg-info")
+    for name in sorted(os.listdir(ROOT)):
+        src = ROOT / name
+        if name in {".git", ".venv"} or name.endswith(".egg-info"):
+            continue
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=ignore, symlinks=True)
+        else:
+            shutil.copy2(src, dest / name)
+    shim = dest / "_shim" / "commsnav"
+    shim.mkdir(parents=True)
+    (shim / "__init__.py").write_text("")
+    for pkg in PACKAGES:
+        (shim / pkg).symlink_to(dest / pkg, target_is_directory=True)
+    return dest / "_shim"
+
+
+def test_command(tests: list[str]) -> list[str]:
+    """The command that runs a module's tests, stopping at the first failure."""
+    return [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+
+
+def config_text(module: str, tests: list[str], timeout: float) -> str:
+    """The cosmic-ray configuration of one module."""
+    command = test_command(tests)
+    return "\n".join([
+        "[cosmic-ray]",
+        f"module-path = {json.dumps(module)}",
+        f"timeout = {timeout}",
+        "excluded-modules = []",
+        f"test-command = {json.dumps(' '.join(command))}",
+        "",
+        "[cosmic-ray.distributor]",
+        'name = "local"',
+        "",
+    ])
+
+
+def tally(session: Path) -> tuple[int, int, int, int, list[str]]:
+    """(mutants, killed, survived, incompetent, survivor diffs) of a finished session."""
+    db = sqlite3.connect(session)
+    rows = db.execute(
+        "SELECT m.operator_name, m.start_pos_row, r.test_outcome, r.worker_outcome, r.diff "
+        "FROM mutation_specs m JOIN work_results r ON m.job_id = r.job_id"
+    ).fetchall()
+    db.close()
+    killed = survived = incompetent = 0
+    diffs = []
+    for operator, line, test_outcome, worker_outcome, diff in rows:
+        outcome = str(test_outcome).lower()
+        if "survived" in outcome:
+            survived += 1
+            diffs.append(f"# line {line}: {operator}\n{diff}")
+        elif "incompetent" in outcome or "abnormal" in str(worker_outcome).lower():
+            incompetent += 1
+        else:
+            killed += 1
+    return len(rows), killed, survived, incompetent, diffs
+
+
+def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path) -> dict[str, object]:
+    """Run cosmic-ray on one module of the copy; write its session, survivors and score."""
+    stem = module.replace("/", ".").removesuffix(".py")
+    env = dict(os.environ, PYTHONPATH=f"{shim}{os.pathsep}{copy / 'tests'}", CI="1")
+    cfg = copy / f"{stem}.toml"
+    session = out / f"{stem}.sqlite"
+    session.unlink(missing_ok=True)
+    start = time.monotonic()
+    probe = subprocess.run(test_command(tests), cwd=copy, env=env, capture_output=True, text=True)
+    baseline = time.monotonic() - start
+    if probe.returncode != 0:
+        raise SystemExit(f"{module}: its tests fail before any mutation:\n{probe.stdout[-2000:]}")
+    cfg.write_text(config_text(module, tests, max(30.0, 10.0 * baseline)))
+    cosmic = Path(sys.executable).with_name("cosmic-ray")
+    subprocess.run([str(cosmic), "init", str(cfg), str(session)], cwd=copy, env=env, check=True)
+    subprocess.run([str(cosmic), "exec", str(cfg), str(session)], cwd=copy, env=env, check=True)
+    mutants, killed, survived, incompetent, diffs = tally(session)
+    (out / f"{stem}.survivors.txt").write_text("\n".join(diffs))
+    score = 100.0 * killed / max(1, mutants - incompetent)
+    row = {"module": module, "mutants": mutants, "killed": killed, "survived": survived,
+           "incompetent": incompetent, "score": round(score, 1), "seconds": round(time.monotonic() - start),
+           "tests": " ".join(tests)}
+    with (out / "scores.tsv").open("a") as f:
+        f.write("\t".join(str(v) for v in row.values()) + "\n")
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("modules", nargs="*", help="modules to mutate (default: every target)")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "mutation")
+    parser.add_argument("--list", action="store_true", help="print the targets and their tests")
+    args = parser.parse_args()
+    if args.list:
+        for module, tests in TARGETS.items():
+            print(module, " ".join(tests), sep="\t")
+        return
+    modules = args.modules or list(TARGETS)
+    unknown = [m for m in modules if m not in TARGETS]
+    if unknown:
+        raise SystemExit(f"no test subset for {unknown}; known: {', '.join(TARGETS)}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="commsnav-mutation-") as tmp:
+        copy = Path(tmp)
+        shim = make_copy(copy)
+        for module in modules:
+            row = run_module(module, TARGETS[module], copy, shim, args.out.resolve())
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
