@@ -15,9 +15,9 @@ from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.metrics import flow_statistics
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
 from helpers import ROOT, old_simulator
+from run_checks import IDEAL_BAND, UPPER, checked_run
 
 
 @pytest.fixture(scope="module")
@@ -34,17 +34,14 @@ def old_corner():
     return mission, WaypointSchedule.from_plan(plan)
 
 
-def run(mission, waypoints, system, seed=0, duration=None, linger=0.0):
-    team = make_team(system, mission, waypoints)
-    ticks = []
-    outcome = run_to_end(simulate(mission, team, np.random.default_rng(seed), duration, linger=linger),
-                         ticks.append)
-    return ticks, outcome
+def run(mission, waypoints, system, seed=0, duration=None, linger=0.0, band=None):
+    """A run whose logged poses, statistics and (with ``band``) delivered rate are checked."""
+    return checked_run(mission, make_team(system, mission, waypoints), seed, duration, linger, band)
 
 
 def test_same_seed_same_run(corner):
     mission, wp = corner
-    a, out_a = run(mission, wp, "hybrid", seed=3, duration=15)
+    a, out_a = run(mission, wp, "hybrid", seed=3, duration=15, band=(0.0, UPPER))
     b, out_b = run(mission, wp, "hybrid", seed=3, duration=15)
     assert len(a) == len(b)
     for ta, tb in zip(a, b, strict=True):
@@ -57,7 +54,7 @@ def test_same_seed_same_run(corner):
 
 def test_hybrid_reaches_the_goal_keeping_the_rate(old_corner):
     mission, wp = old_corner
-    ticks, out = run(mission, wp, "hybrid", seed=0)
+    ticks, out = run(mission, wp, "hybrid", seed=0, band=IDEAL_BAND)
     goal = np.array(mission.map.locations["goal"])
     # measured: goal at ~80 s, rate above a_min 98-99 % of the time, mean rate ~0.75
     assert out.task_done and out.time_to_goal < 150
@@ -84,7 +81,7 @@ def test_distributed_gets_stuck_before_the_corner(old_corner):
 
 def test_centralized_executes_the_plan(old_corner):
     mission, wp = old_corner
-    ticks, out = run(mission, wp, "centralized", seed=0)
+    ticks, out = run(mission, wp, "centralized", seed=0, band=IDEAL_BAND)
     assert out.task_done and out.collisions == 0
     waypoints = [int(tk.waypoint[0]) for tk in ticks]
     assert waypoints == sorted(waypoints)  # synchronised: one index for the whole team
@@ -123,9 +120,14 @@ def test_robot_failure_is_survived_or_reported(tmp_path):
     mission = load_mission(path)
     plan = plan_mission(mission, seed=0)
     wp = WaypointSchedule.from_plan(plan)
-    ticks, out = run(mission, wp, "hybrid", seed=0)
+    ticks, out = run(mission, wp, "hybrid", seed=0, band=(0.0, UPPER))  # the failed robot carries nothing
     after = [tk for tk in ticks if tk.t >= 20.0]
     assert all(tk.failed[3] for tk in after)
     assert np.ptp(np.array([tk.positions[3] for tk in after]), axis=0).max() == 0.0
+    # a failed robot's radio is dead: from the round after its failure it neither sends nor hears
+    first, last = after[1].medium, after[-1].medium
+    for name in first.NAMES:
+        assert getattr(first, name)[3] == getattr(last, name)[3], name
+    assert last.data_slots.sum() > first.data_slots.sum()  # while the others go on
     assert any("fail" in n for tk in ticks for n in tk.notices)
     assert out.duration <= 60.0 and len(out.flows) == 1

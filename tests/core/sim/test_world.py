@@ -17,11 +17,11 @@ from commsnav.core.mission.world_spec import KinematicsSpec, LocalisationSpec, W
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.bodies import Localisation
 from commsnav.core.sim.fading import ShadowingField, true_success
-from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import make_team
 from commsnav.core.sim.truth import TrueWorld, draw_mismatch
 from commsnav.runlog.trials import TrialJob, run_trial, trial_seed
 from helpers import old_world, with_world
+from run_checks import UPPER, checked_run
 
 
 @pytest.fixture(scope="module")
@@ -32,10 +32,8 @@ def tee():
 
 
 def run(mission, wp, system, seed=0, duration=None):
-    ticks = []
-    out = run_to_end(simulate(mission, make_team(system, mission, wp), np.random.default_rng(seed), duration),
-                     ticks.append)
-    return ticks, out
+    """A run whose logged poses and statistics are checked, and its delivered rate bounded."""
+    return checked_run(mission, make_team(system, mission, wp), seed, duration, band=(0.0, UPPER))
 
 
 def test_world_draws_are_reproducible_per_seed_and_differ_between_seeds(tee):

@@ -33,11 +33,11 @@ def still(n):
 
 
 def test_integrate_caps_the_speed_of_each_robot_and_leaves_slow_ones_alone():
-    x = pts((0.0, 0.0), (1.0, 1.0), (2.0, 2.0))
-    u = pts((3.0, 4.0), (0.3, 0.4), (0.6, 0.8))  # speeds 5, 0.5, 1.0 (exactly at the limit)
-    out = integrate(x, u, 0.1, np.array([1.0, 1.0, 1.0]))
-    np.testing.assert_allclose(out, pts((0.06, 0.08), (1.03, 1.04), (2.06, 2.08)))
-    assert integrate(x, np.zeros((3, 2)), 0.1, np.ones(3)).tolist() == x.tolist()  # no 0/0
+    x = pts((0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (3.0, 3.0))
+    u = pts((3.0, 4.0), (0.3, 0.4), (0.6, 0.8), (0.3, 0.4))  # speeds 5, 0.5, 1.0 (at its limit), 0.5
+    out = integrate(x, u, 0.1, np.array([1.0, 1.0, 1.0, 0.25]))
+    np.testing.assert_allclose(out, pts((0.06, 0.08), (1.03, 1.04), (2.06, 2.08), (3.015, 3.02)))
+    assert integrate(x, np.zeros((4, 2)), 0.1, np.ones(4)).tolist() == x.tolist()  # no 0/0
 
 
 def test_a_move_into_a_wall_is_refused_and_counted_once():
@@ -112,12 +112,31 @@ def test_reverting_one_pair_can_block_the_robot_behind_it():
     assert contact.pairs == {(0, 1), (1, 2)} and new == 2
 
 
-def test_overlapping_robots_may_move_apart():
+def test_overlapping_robots_may_move_apart_or_together_but_not_closer():
     w = world(2)
     x = pts((1.0, 1.0), (1.4, 1.0))  # already overlapping (0.4 m < 0.5 m)
-    proposed = pts((0.95, 1.0), (1.45, 1.0))  # parting, still overlapping
-    new_x, contact, new = w.settle(x, proposed, still(2), NO_CONTACT)
-    assert new_x.tolist() == proposed.tolist() and contact == NO_CONTACT and new == 0
+    for proposed in (pts((0.98, 1.0), (1.42, 1.0)),  # parting, still overlapping (0.44 m)
+                     pts((1.1, 1.2), (1.5, 1.2))):  # moving together, the gap unchanged
+        new_x, contact, new = w.settle(x, proposed, still(2), NO_CONTACT)
+        assert new_x.tolist() == proposed.tolist() and contact == NO_CONTACT and new == 0
+    new_x, contact, new = w.settle(x, pts((1.02, 1.0), (1.4, 1.0)), still(2), NO_CONTACT)
+    assert new_x.tolist() == x.tolist() and contact.pairs == {(0, 1)} and new == 1
+
+
+def test_robots_may_come_to_touch_exactly():
+    w = world(2)
+    new_x, contact, _ = w.settle(pts((1.0, 1.0), (2.0, 1.0)), pts((1.25, 1.0), (1.75, 1.0)), still(2),
+                                 NO_CONTACT)
+    assert new_x.tolist() == pts((1.25, 1.0), (1.75, 1.0)).tolist() and contact == NO_CONTACT
+
+
+def test_the_worlds_records_are_frozen():
+    w = world(1)
+    with pytest.raises(AttributeError):
+        w.radius = np.ones(1)  # type: ignore[misc]
+    with pytest.raises(AttributeError):
+        NO_CONTACT.walls = frozenset({0})  # type: ignore[misc]
+    assert w != world(1) and hash(w) != hash(world(1))  # compared by identity: it holds arrays
 
 
 def test_frozen_robots_stay_whatever_they_propose():

@@ -1,0 +1,116 @@
+"""Independent checks of a simulated run's ticks (issue 17's end-to-end assertions with teeth).
+
+* :func:`assert_bodies_valid`: no robot's disc ever leaves free space or overlaps another in the
+  logged poses (the world's rule, re-checked with the map's own geometry).
+* :func:`routing_allows`: what the routing and the channel allow each flow at a tick, the
+  max-flow of the graph whose capacities are ``alpha_ij^k * R_ij`` (the shares the routing gives
+  times the true mean success of the link). No network can deliver more than this on average:
+  every delivered packet crossed a cut once.
+* :func:`assert_statistics_match`: the outcome's numbers are those of the ticks.
+
+:func:`checked_run` runs a simulation and applies the first and the last to it; the
+simulation tests call it instead of ``simulate`` directly.
+
+The band of delivered against allowed (``IDEAL_BAND``), fixed before it was applied to the
+tests: on the ideal network a relay forwards ``min(inflow, alpha p)``, so a routing that
+conserves its flows delivers its max-flow; what separates the two is the sliding window's
+edge (one 2 s window of a run of about 80 s, 2.5 %) and relay queues filling after a change
+of routing. The shared medium only has the upper bound (half-duplex relays and control
+airtime take their share).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_flow
+
+from commsnav.core.metrics import flow_statistics, path_length
+from commsnav.core.mission.task import resolve_task
+from commsnav.core.mission.team import routing_spec
+from commsnav.core.sim.runner import run_to_end, simulate
+from commsnav.core.sim.truth import TrueWorld
+
+SCALE = 1_000_000  # maximum_flow needs integer capacities: micro-packets per slot
+IDEAL_BAND = (0.9, 1.05)  # delivered / allowed on the ideal network (module docstring)
+UPPER = 1.02  # delivered / allowed at most, on any network (noise of the window's mean)
+
+
+def checked_run(mission, team, seed=0, duration=None, linger=0.0, band=None):
+    """Run a simulation and check its ticks; ``band``: also delivered / allowed within it.
+
+    The true world is drawn first from the run's generator, as :func:`simulate` would draw it,
+    so a run is draw for draw the one without the checks.
+    """
+    rng = np.random.default_rng(seed)
+    truth = TrueWorld.create(mission, rng)
+    ticks = []
+    outcome = run_to_end(simulate(mission, team, rng, duration, linger=linger, world=truth), ticks.append)
+    assert_bodies_valid(mission, ticks)
+    assert_statistics_match(mission, ticks, outcome, resolve_task(mission).robots[0])
+    if band is not None and ticks[-1].t > 2 * mission.spec.simulation.window:
+        flows = [(f.source, f.destination) for f in routing_spec(mission).flows]
+        delivered, allowed = delivered_and_allowed(mission, ticks, truth, flows)
+        ratio = delivered / allowed
+        assert np.all(ratio >= band[0]) and np.all(ratio <= band[1]), (delivered, allowed)
+    return ticks, outcome
+
+
+def assert_bodies_valid(mission, ticks):
+    """Every logged pose: each disc in free space, no two discs overlapping."""
+    radius = np.array([r.radius for r in mission.spec.robots])
+    need = radius[:, None] + radius[None, :]
+    n = len(radius)
+    x = np.array([tick.positions for tick in ticks])  # (T, N, 2)
+    for i in range(n):
+        inside = mission.map.discs_free(x[:, i], radius[i])
+        assert inside.all(), (i, x[~inside, i][:3])
+    gap = np.linalg.norm(x[:, :, None] - x[:, None], axis=3) + np.eye(n) * 1e9
+    assert np.all(gap >= need - 1e-9), gap.min()
+
+
+def max_flow(capacity, source, destination):
+    """Max-flow value of a (N, N) capacity matrix, packets per slot."""
+    cap = np.floor(np.asarray(capacity) * SCALE).astype(np.int32)
+    np.fill_diagonal(cap, 0)
+    return maximum_flow(csr_matrix(cap), source, destination).flow_value / SCALE
+
+
+def routing_allows(tick, mean_rates, flows):
+    """(K,) what routing ``tick.alpha`` and the mean link rates (N, N) allow each flow.
+
+    A failed robot (``tick.failed``) neither sends nor receives: its links carry nothing.
+    """
+    works = ~np.asarray(tick.failed, dtype=bool)
+    rates = mean_rates * works[:, None] * works[None, :]
+    return np.array([max_flow(tick.alpha[:, :, k] * rates, s, d) for k, (s, d) in enumerate(flows)])
+
+
+def delivered_and_allowed(mission, ticks, truth, flows):
+    """Mean delivered rate and mean allowed rate per flow over the post-warm-up ticks.
+
+    The delivered rate logged at t is over the window before t, so it is compared with the
+    routing of the ticks one window earlier.
+    """
+    window = mission.spec.simulation.window
+    rng = np.random.default_rng(0)  # only for the fading draw, which the mean does not use
+    t = np.array([tk.t for tk in ticks])
+    allowed = np.array([routing_allows(tk, truth.links(tk.positions, rng).mean, flows) for tk in ticks])
+    late = t >= window
+    early = t <= t[-1] - window
+    rates = np.array([tk.rates for tk in ticks])
+    return rates[late].mean(axis=0), allowed[early].mean(axis=0)
+
+
+def assert_statistics_match(mission, ticks, outcome, task_robot):
+    """The outcome's statistics, collisions, duration and distance are those of the ticks."""
+    t = np.array([tk.t for tk in ticks])
+    rates = np.array([tk.rates for tk in ticks])
+    window = mission.spec.simulation.window
+    for k, stats in enumerate(outcome.flows):
+        assert flow_statistics(t, rates[:, k], stats.a_min, window, stats.flow) == stats
+    assert outcome.collisions >= ticks[-1].collisions
+    assert all(a.collisions <= b.collisions for a, b in zip(ticks, ticks[1:], strict=False))
+    assert outcome.duration >= t[-1] and outcome.duration - t[-1] < t[1] - t[0] + 1e-9
+    track = np.array([tk.positions[task_robot] for tk in ticks])
+    assert outcome.sensing_distance == path_length(track)
