@@ -13,11 +13,17 @@ Usage::
     nice -n 19 .venv/bin/python bench/mutation.py                 # every module in TARGETS
     nice -n 19 .venv/bin/python bench/mutation.py core/sim/world.py core/metrics.py
     nice -n 19 .venv/bin/python bench/mutation.py --list           # the targets and test subsets
+    nice -n 19 .venv/bin/python bench/mutation.py --sample 100 core/routing/solver.py  # a random 100
+
+``--sample N`` runs a uniform random sample of N of a module's mutants (``--seed``, default 0;
+the others are marked skipped the way cosmic-ray's own filters do), for modules whose full run
+does not fit the time there is: the score is then an estimate from the sample.
 
 For each module it writes ``<out>/<module>.sqlite`` (the cosmic-ray session),
 ``<out>/<module>.survivors.txt`` (every surviving mutant as a diff) and appends a line to
-``<out>/scores.tsv``: module, mutants, killed, survived, incompetent (a mutant that cannot
-run: a timeout or an import error counts as killed, as cosmic-ray does), score in %.
+``<out>/scores.tsv``: module, sample size, mutants run, killed (a timeout counts as killed, as
+cosmic-ray does), survived, incompetent (a mutant that cannot run at all), score in %
+(killed / (run - incompetent)), seconds, the test subset.
 The default ``<out>`` is ``bench/out/mutation`` (git-ignored).
 """
 
@@ -27,6 +33,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -92,14 +99,31 @@ def config_text(module: str, tests: list[str], timeout: float) -> str:
     ])
 
 
+def sample(session: Path, keep: int, seed: int) -> None:
+    """Mark all but a random ``keep`` of the pending mutants as skipped."""
+    import random
+
+    from cosmic_ray.work_db import use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(session)) as db:
+        items = sorted(item.job_id for item in db.pending_work_items)
+        chosen = set(random.Random(seed).sample(items, min(keep, len(items))))
+        for job_id in items:
+            if job_id not in chosen:
+                skipped = WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED)
+                db.set_result(job_id, skipped)
+
+
 def tally(session: Path) -> tuple[int, int, int, int, list[str]]:
-    """(mutants, killed, survived, incompetent, survivor diffs) of a finished session."""
+    """(mutants run, killed, survived, incompetent, survivor diffs) of a finished session."""
     db = sqlite3.connect(session)
     rows = db.execute(
         "SELECT m.operator_name, m.start_pos_row, r.test_outcome, r.worker_outcome, r.diff "
         "FROM mutation_specs m JOIN work_results r ON m.job_id = r.job_id"
     ).fetchall()
     db.close()
+    rows = [r for r in rows if "skipped" not in str(r[3]).lower()]
     killed = survived = incompetent = 0
     diffs = []
     for operator, line, test_outcome, worker_outcome, diff in rows:
@@ -114,7 +138,8 @@ def tally(session: Path) -> tuple[int, int, int, int, list[str]]:
     return len(rows), killed, survived, incompetent, diffs
 
 
-def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path) -> dict[str, object]:
+def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path, keep: int | None = None,
+               seed: int = 0) -> dict[str, object]:
     """Run cosmic-ray on one module of the copy; write its session, survivors and score."""
     stem = module.replace("/", ".").removesuffix(".py")
     env = dict(os.environ, PYTHONPATH=f"{shim}{os.pathsep}{copy / 'tests'}", CI="1")
@@ -129,13 +154,17 @@ def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path)
     cfg.write_text(config_text(module, tests, max(30.0, 10.0 * baseline)))
     cosmic = Path(sys.executable).with_name("cosmic-ray")
     subprocess.run([str(cosmic), "init", str(cfg), str(session)], cwd=copy, env=env, check=True)
+    if keep is not None:
+        sample(session, keep, seed)
     subprocess.run([str(cosmic), "exec", str(cfg), str(session)], cwd=copy, env=env, check=True)
     mutants, killed, survived, incompetent, diffs = tally(session)
     (out / f"{stem}.survivors.txt").write_text("\n".join(diffs))
     score = 100.0 * killed / max(1, mutants - incompetent)
-    row = {"module": module, "mutants": mutants, "killed": killed, "survived": survived,
-           "incompetent": incompetent, "score": round(score, 1), "seconds": round(time.monotonic() - start),
-           "tests": " ".join(tests)}
+    row: dict[str, object] = {
+        "module": module, "sample": "all" if keep is None else keep, "mutants": mutants, "killed": killed,
+        "survived": survived, "incompetent": incompetent, "score": round(score, 1),
+        "seconds": round(time.monotonic() - start), "tests": " ".join(tests),
+    }
     with (out / "scores.tsv").open("a") as f:
         f.write("\t".join(str(v) for v in row.values()) + "\n")
     return row
@@ -146,6 +175,8 @@ def main() -> None:
     parser.add_argument("modules", nargs="*", help="modules to mutate (default: every target)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "mutation")
     parser.add_argument("--list", action="store_true", help="print the targets and their tests")
+    parser.add_argument("--sample", type=int, default=None, help="run only this many mutants per module")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sample")
     args = parser.parse_args()
     if args.list:
         for module, tests in TARGETS.items():
@@ -156,11 +187,13 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"no test subset for {unknown}; known: {', '.join(TARGETS)}")
     args.out.mkdir(parents=True, exist_ok=True)
+    # a SIGTERM unwinds: the running mutant's process is killed and the copy removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with tempfile.TemporaryDirectory(prefix="commsnav-mutation-") as tmp:
         copy = Path(tmp)
         shim = make_copy(copy)
         for module in modules:
-            row = run_module(module, TARGETS[module], copy, shim, args.out.resolve())
+            row = run_module(module, TARGETS[module], copy, shim, args.out.resolve(), args.sample, args.seed)
             print(json.dumps(row), flush=True)
 
 
