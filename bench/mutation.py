@@ -15,6 +15,9 @@ Usage::
     nice -n 19 .venv/bin/python bench/mutation.py --list           # the targets and test subsets
     nice -n 19 .venv/bin/python bench/mutation.py --sample 100 core/routing/solver.py  # a random 100
 
+``--retest`` keeps a module's previous session and runs only its survivors again (after new
+tests were written): the killed stay killed, as they would be again.
+
 ``--sample N`` runs a uniform random sample of N of a module's mutants (``--seed``, default 0;
 the others are marked skipped the way cosmic-ray's own filters do), for modules whose full run
 does not fit the time there is: the score is then an estimate from the sample.
@@ -138,14 +141,24 @@ def tally(session: Path) -> tuple[int, int, int, int, list[str]]:
     return len(rows), killed, survived, incompetent, diffs
 
 
+def forget_survivors(session: Path) -> None:
+    """Drop the results of the surviving mutants so that ``exec`` runs them again."""
+    db = sqlite3.connect(session)
+    with db:
+        db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
+    db.close()
+
+
 def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path, keep: int | None = None,
-               seed: int = 0) -> dict[str, object]:
+               seed: int = 0, retest: bool = False) -> dict[str, object]:
     """Run cosmic-ray on one module of the copy; write its session, survivors and score."""
     stem = module.replace("/", ".").removesuffix(".py")
     env = dict(os.environ, PYTHONPATH=f"{shim}{os.pathsep}{copy / 'tests'}", CI="1")
     cfg = copy / f"{stem}.toml"
     session = out / f"{stem}.sqlite"
-    session.unlink(missing_ok=True)
+    retest = retest and session.exists()
+    if not retest:
+        session.unlink(missing_ok=True)
     start = time.monotonic()
     probe = subprocess.run(test_command(tests), cwd=copy, env=env, capture_output=True, text=True)
     baseline = time.monotonic() - start
@@ -153,15 +166,19 @@ def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path,
         raise SystemExit(f"{module}: its tests fail before any mutation:\n{probe.stdout[-2000:]}")
     cfg.write_text(config_text(module, tests, max(30.0, 10.0 * baseline)))
     cosmic = Path(sys.executable).with_name("cosmic-ray")
-    subprocess.run([str(cosmic), "init", str(cfg), str(session)], cwd=copy, env=env, check=True)
-    if keep is not None:
-        sample(session, keep, seed)
+    if retest:
+        forget_survivors(session)
+    else:
+        subprocess.run([str(cosmic), "init", str(cfg), str(session)], cwd=copy, env=env, check=True)
+        if keep is not None:
+            sample(session, keep, seed)
     subprocess.run([str(cosmic), "exec", str(cfg), str(session)], cwd=copy, env=env, check=True)
     mutants, killed, survived, incompetent, diffs = tally(session)
     (out / f"{stem}.survivors.txt").write_text("\n".join(diffs))
     score = 100.0 * killed / max(1, mutants - incompetent)
     row: dict[str, object] = {
-        "module": module, "sample": "all" if keep is None else keep, "mutants": mutants, "killed": killed,
+        "module": module, "sample": ("retest " if retest else "") + ("all" if keep is None else str(keep)),
+        "mutants": mutants, "killed": killed,
         "survived": survived, "incompetent": incompetent, "score": round(score, 1),
         "seconds": round(time.monotonic() - start), "tests": " ".join(tests),
     }
@@ -177,6 +194,7 @@ def main() -> None:
     parser.add_argument("--list", action="store_true", help="print the targets and their tests")
     parser.add_argument("--sample", type=int, default=None, help="run only this many mutants per module")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sample")
+    parser.add_argument("--retest", action="store_true", help="run only the previous session's survivors")
     args = parser.parse_args()
     if args.list:
         for module, tests in TARGETS.items():
@@ -193,7 +211,8 @@ def main() -> None:
         copy = Path(tmp)
         shim = make_copy(copy)
         for module in modules:
-            row = run_module(module, TARGETS[module], copy, shim, args.out.resolve(), args.sample, args.seed)
+            row = run_module(module, TARGETS[module], copy, shim, args.out.resolve(), args.sample, args.seed,
+                             args.retest)
             print(json.dumps(row), flush=True)
 
 
