@@ -58,7 +58,7 @@ class _Statement:
                     continue
                 dev = cp.hstack([cp.multiply(zsd[i, :], al[i, :]),
                                  cp.multiply(zsd[:, i], al[:, i])])
-                need = f.a_min + self.s if i == f.source else 0.0
+                need = f.a_min + self.s if i == f.source else (self.s if spec.slack_everywhere else 0.0)
                 con = cp.norm(dev, 2) <= a[i] - need  # eq. 5
                 self.chance[(i, k)] = con
                 cons.append(con)

@@ -4,7 +4,8 @@ For every flow k and node i other than its destination, the mean margin (eq. 1)
 a_i^k = sum_j alpha_ij^k R_ij - sum_j alpha_ji^k R_ji must beat its requirement by z standard
 deviations (eq. 5, independent links): a_i^k - m_i^k >= z sqrt(sum_j (alpha_ij^k)^2 V_ij +
 sum_j (alpha_ji^k)^2 V_ji), z = Phi^-1(confidence), m_i^k = a_min^k + s at the source and 0 at
-relays (relays may stay idle, field notes section 8); per node sum_{j,k} alpha_ij^k <= 1 (eq. 2,
+relays (relays may stay idle, field notes section 8), or s at the relays too with
+``RoutingSpec.slack_everywhere`` (the centralized system of [8]); per node sum_{j,k} alpha_ij^k <= 1 (eq. 2,
 optionally the receive share too). The scalar s is maximised; a formation is feasible for a
 margin when s >= margin. s <= ``SLACK_CAP`` = 1 keeps degenerate inputs bounded: with rates in
 [0, 1] the source surplus never exceeds 1 - a_min, so the cap binds only for rates > 1.
@@ -12,8 +13,11 @@ margin when s >= margin. s <= ``SLACK_CAP`` = 1 keeps degenerate inputs bounded:
 alpha into the source and out of the destination of each flow are dropped: flow into a source
 can be cancelled along a cycle or traced to an originator that may go idle, flow out of a
 destination only loads other nodes, so the optimum is unchanged (the cvxpy oracle keeps them;
-the tests compare). The sparse structure depends only on (n, flows): it is built once per
-:class:`RoutingSolver` and each call only writes the numbers of A.
+the tests compare). With ``RoutingSpec.slack_everywhere`` (s in every row, relays included) a
+relay may need to send into the source to raise its own margin, so those variables are kept
+there, and the cheap checks (stated for slack at the sources) are not used. The sparse
+structure depends only on the spec: it is built once per :class:`RoutingSolver` and each call
+only writes the numbers of A.
 """
 
 from __future__ import annotations
@@ -103,7 +107,8 @@ class RoutingSolver:
     def _build_structure(self) -> None:
         n, flows = self.spec.n, self.spec.flows
         edges = [(i, j, k) for k, f in enumerate(flows) for i in range(n) for j in range(n)
-                 if i != j and i != f.destination and j != f.source]  # no self loops either
+                 if i != j and i != f.destination
+                 and (j != f.source or self.spec.slack_everywhere)]  # no self loops either
         self._ei, self._ej, self._ek = (np.array(c, dtype=np.int64) for c in zip(*edges, strict=True))
         nv = self._nv = len(edges)
         trip: list[tuple[int, int, float, int]] = []  # row, col, value, kind
@@ -132,7 +137,7 @@ class RoutingSolver:
                 out_e = np.flatnonzero((self._ek == k) & (self._ei == i)).tolist()
                 in_e = np.flatnonzero((self._ek == k) & (self._ej == i)).tolist()
                 head = [(e, 0.0, 1) for e in out_e] + [(e, 0.0, 2) for e in in_e]
-                if i == f.source:
+                if i == f.source or self.spec.slack_everywhere:
                     head.append((nv, 1.0, 0))
                 self._cone_row[i, k] = row(head, -f.a_min if i == f.source else 0.0)
                 for e in out_e + in_e:
@@ -202,7 +207,8 @@ class RoutingSolver:
             ValueError: if the matrices do not have shape (N, N).
         """
         mean, var = self._check_shape(mean, var)
-        if precheck and np.isfinite(mean).all() and np.isfinite(var).all():
+        exact = precheck and not self.spec.slack_everywhere  # the checks assume slack at sources
+        if exact and np.isfinite(mean).all() and np.isfinite(var).all():
             early = self._precheck(mean, var, margin)
             if early is not None:
                 return early
@@ -286,6 +292,8 @@ class RoutingSolver:
         if not (np.isfinite(mean).all() and np.isfinite(var).all()):
             self.stats.failures += 1
             return False
+        if self.spec.slack_everywhere:  # the cheap checks are stated for slack at the sources
+            return self.solve(mean, var, margin).feasible
         if routing_checks.cut_violation(self._checks, mean, var, margin) is not None:
             self.stats.cut_rejections += 1
             return False

@@ -74,12 +74,17 @@ class RoutingSpec:
         flows: the flows, each with its own source, destination and a_min.
         confidence: probability 1 - epsilon of meeting each margin (eq. 4), in (0.5, 1).
         receive_bound: also bound the receive share sum_{j,k} alpha_ji^k <= 1.
+        slack_everywhere: put the maximised slack s in every node's chance constraint, relays
+            included (a_i^k - m_i^k - s >= z sd, the centralized system of [8], field notes
+            section 2), instead of only in the sources' (the planner's form). An idle robot
+            then forces s <= 0 (field notes section 8).
     """
 
     n: int
     flows: tuple[Flow, ...]
     confidence: float
     receive_bound: bool = False
+    slack_everywhere: bool = False
 
     def __post_init__(self) -> None:
         """Reject bad input (a flipped cone, a self flow, out-of-range indices)."""

@@ -45,7 +45,7 @@ def check_constraints(spec: RoutingSpec, res: routing.RoutingResult, mean: np.nd
                 continue
             a = sum(al[i, j, k] * mean[i, j] - al[j, i, k] * mean[j, i] for j in range(n))
             v = sum(al[i, j, k] ** 2 * var[i, j] + al[j, i, k] ** 2 * var[j, i] for j in range(n))
-            need = f.a_min + res.slack if i == f.source else 0.0
+            need = f.a_min + res.slack if i == f.source else (res.slack if spec.slack_everywhere else 0.0)
             assert a - need >= z * math.sqrt(v) - tol, (k, i, a, need, v)  # eq. 5
             assert res.margin_mean[i, k] == pytest.approx(a, abs=1e-9)
             assert res.margin_std[i, k] == pytest.approx(math.sqrt(v), abs=1e-9)
@@ -60,7 +60,7 @@ def formations(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray]:
         dst = draw(st.integers(0, n - 2))
         dst = dst + 1 if dst >= src else dst
         flows.append(Flow(src, dst, draw(st.floats(0.05, 0.6))))
-    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()))
+    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()), draw(st.booleans()))
     coord = st.tuples(st.floats(0, 30), st.floats(0, 10))
     pos = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
     gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[np.triu_indices(n, 1)]
@@ -122,6 +122,24 @@ def test_idle_far_robot_does_not_cap_the_slack() -> None:
     res = RoutingSolver(spec3).solve(*fink(np.array([[0, 0], [4, 0], [0, 200.0]])))
     assert s2.slack > 0.2 and res.slack == pytest.approx(s2.slack, abs=1e-6)
     assert res.alpha[2].sum() < 1e-6  # the far robot stays idle
+
+
+def test_slack_everywhere_puts_the_margin_in_every_row_and_costs_the_source() -> None:
+    """[8]'s form: every relay keeps s of robust surplus, so the source gets at most the slack
+    it gets with the margin at the sources only; an idle robot forces s <= 0 (field notes 8)."""
+    pos = line([0, 6, 12, 18, 24])
+    sources = RoutingSolver(RoutingSpec(5, (Flow(0, 4, 0.2),), 0.8)).solve(*fink(pos))
+    spec = RoutingSpec(5, (Flow(0, 4, 0.2),), 0.8, slack_everywhere=True)
+    everywhere = RoutingSolver(spec).solve(*fink(pos), precheck=True)
+    assert everywhere.status.solved  # the cheap checks, stated for slack at sources, are skipped
+    assert 0 < everywhere.slack < sources.slack - 0.01
+    relays = everywhere.margin_mean[1:4, 0] - norm.ppf(0.8) * everywhere.margin_std[1:4, 0]
+    assert (relays >= everywhere.slack - 1e-6).all()  # the relays' robust surplus is s too
+    assert RoutingSolver(spec).feasible(*fink(pos), margin=everywhere.slack - 1e-3)
+    assert not RoutingSolver(spec).feasible(*fink(pos), margin=everywhere.slack + 1e-3)
+    far = RoutingSpec(3, (Flow(0, 1, 0.3),), 0.8, slack_everywhere=True)
+    idle = RoutingSolver(far).solve(*fink(np.array([[0, 0], [4, 0], [0, 200.0]])))
+    assert idle.slack <= 1e-6
 
 
 def test_chain_needs_its_relays() -> None:
