@@ -21,7 +21,7 @@ from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.runner import Tick, run_to_end, simulate
-from commsnav.core.sim.systems import SystemName, make_team
+from commsnav.core.sim.systems import CentralizedTeam, SystemName, make_team
 from commsnav.core.sim.truth import TrueWorld
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
 
@@ -150,6 +150,7 @@ def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, 
     status = "finished"
     outcome = None
     error: dict[str, Any] | None = None
+    team = None
     try:
         team = make_team(system, mission, WaypointSchedule.from_plan(plan))
         rng = trial_seed(seed, trial)
@@ -181,7 +182,9 @@ def execute_trial(mission: Mission, plan: Plan, system: SystemName, trial: int, 
     }
     if last is not None and "medium" in log.meta:
         log.meta["medium"]["counters"] = last.medium.per_robot(ids)
-    extra = {"error": error} if error else {}
+    extra: dict[str, Any] = {"error": error} if error else {}
+    if isinstance(team, CentralizedTeam):  # re-solves and infeasible ones (docs/systems.md)
+        extra["coordinator"] = team.record()
     for attempt in range(2):  # a first signal that lands in finish() must not lose the record
         try:
             log.finish(status, outcome, wall_time=wall, events=recorder.notices, **final, **extra)

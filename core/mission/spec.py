@@ -141,6 +141,16 @@ class RoutingOptions(_Strict):
     receive_bound: bool = Field(default=False, description="Also bound each node's receive share by 1.")
 
 
+class CentralizedSpec(_Strict):
+    """The centralized baseline's coordinator (paper section 3.1, docs/systems.md)."""
+
+    routing: Literal["slack_everywhere", "slack_at_sources", "planned"] = Field(
+        default="slack_everywhere",
+        description="Re-solve the robust routing every round at the reported positions, with the "
+        "margin in every constraint ([8]) or at the sources only; or use the plan's routing.",
+    )
+
+
 class PlannerSpec(_Strict):
     """The global planner (outer loop)."""
 
@@ -267,6 +277,9 @@ class MissionSpec(_Strict):
     routing: RoutingOptions = Field(default_factory=RoutingOptions)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
+    centralized: CentralizedSpec = Field(
+        default_factory=CentralizedSpec, description="The centralized baseline's coordinator."
+    )
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     world: WorldSpec = Field(
         default_factory=WorldSpec, description="How the true channel departs from the model."

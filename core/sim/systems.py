@@ -19,6 +19,7 @@ send goes back to the runner's transport (:mod:`.transport`).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Literal
 
@@ -38,6 +39,7 @@ from commsnav.core.control.messages import (
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import routing_spec
+from commsnav.core.routing.spec import RoutingResult
 from commsnav.core.sim.runner import Team, TeamOutput
 
 SystemName = Literal["hybrid", "centralized", "distributed"]
@@ -80,10 +82,12 @@ class LocalTeam:
 
 
 class CentralizedTeam:
-    """Synchronised waypoints from a coordinator on the access point, routing from the planner."""
+    """Synchronised waypoints from a coordinator on the access point (``centralized.routing``)."""
 
     def __init__(self, mission: Mission, waypoints: WaypointSchedule) -> None:
         self.plan = central.CentralPlan(waypoints.formations, waypoints.alphas)
+        self.routing: central.CentralRouting = mission.spec.centralized.routing
+        self._resolve = None if self.routing == "planned" else _resolver(mission, self.routing)
         self.delta = mission.spec.controller.delta
         self.max_speed = [r.max_speed for r in mission.spec.robots]
         self.static = [r.is_static for r in mission.spec.robots]
@@ -121,7 +125,7 @@ class CentralizedTeam:
             self.known[self.hub] = positions[self.hub]
         if self.ideal or alive[self.hub]:
             self.coordinator, issued = central.coordinator_step(
-                self.plan, self.coordinator, self.known, self.delta
+                self.plan, self.coordinator, self.known, self.delta, self._resolve
             )
             for cmd in issued:
                 if self.ideal or cmd.robot == self.hub:
@@ -145,6 +149,27 @@ class CentralizedTeam:
         margins = network_margins(alpha, mean, self._destinations)
         waypoint = np.array([s.waypoint for s in self.states], dtype=np.int64)
         return TeamOutput(velocity, alpha, margins, waypoint, tuple(outbox))
+
+
+    def record(self) -> dict[str, object]:
+        """The coordinator's counters for run.json."""
+        c = self.coordinator
+        return {"routing": self.routing, "solves": c.solves, "infeasible": c.infeasible}
+
+
+def _resolver(mission: Mission, routing: central.CentralRouting) -> central.Resolve:
+    """The robust routing SOCP (eq. 4-6) at given positions, with the mission's channel model."""
+    from commsnav.core.routing import RoutingSolver
+
+    spec = dataclasses.replace(routing_spec(mission), slack_everywhere=routing == "slack_everywhere")
+    solver = RoutingSolver(spec)
+    matrices = mission.channel().matrices
+
+    def resolve(positions: FloatArray) -> RoutingResult:
+        mean, var = matrices(positions)
+        return solver.solve(mean, var)
+
+    return resolve
 
 
 def make_team(system: SystemName, mission: Mission, waypoints: WaypointSchedule) -> Team:
