@@ -8,7 +8,9 @@ DATA = ROOT / "tests" / "data"
 
 from commsnav.core.mission.variants import (  # noqa: E402, F401  (the tests' shorthand)
     old_world,
+    with_centralized,
     with_channel,
+    with_section,
     with_world,
 )
 

@@ -41,8 +41,18 @@ def with_world(mission: Mission, *, world: WorldSpec | str | None = None, **simu
 
 def with_channel(mission: Mission, **fields: Any) -> Mission:
     """The mission with some fields of its ``channel`` section replaced (e.g. ``l0_dbm``)."""
+    return with_section(mission, "channel", **fields)
+
+
+def with_centralized(mission: Mission, **fields: Any) -> Mission:
+    """The mission with some fields of its ``centralized`` section replaced (e.g. ``routing``)."""
+    return with_section(mission, "centralized", **fields)
+
+
+def with_section(mission: Mission, section: str, **fields: Any) -> Mission:
+    """The mission with some fields of one top-level section replaced (validated again)."""
     data = mission.spec.model_dump()
-    data["channel"] = {**data["channel"], **fields}
+    data[section] = {**data[section], **fields}
     return Mission(type(mission.spec).model_validate(data), mission.map, mission.source, mission.digest)
 
 

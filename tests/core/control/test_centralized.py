@@ -1,0 +1,199 @@
+"""The centralized coordinator (core/control/centralized.py) and its team (core/sim/systems.py).
+
+Unit cases on a synthetic plan (release rule, the nearer formation's routing), the re-solve
+with the real SOCP at the told positions (checked against the cvxpy oracle), and the team on
+lab-tee: one re-solve per round, what is lost when its messages are dropped, a failed robot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from commsnav.core.control import centralized as central
+from commsnav.core.control.configs import WaypointSchedule
+from commsnav.core.control.messages import CoordinatorCommand, PositionReport
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
+from commsnav.core.planner import plan_mission
+from commsnav.core.routing import RoutingSolver
+from commsnav.core.routing.oracle import solve_cvxpy
+from commsnav.core.sim.runner import run_to_end, simulate
+from commsnav.core.sim.systems import CentralizedTeam, make_team
+from commsnav.core.sim.transport import IdealTransport
+from commsnav.core.sim.truth import LinkState
+from commsnav.runlog.trials import TrialJob, run_trial
+from helpers import with_centralized, with_section
+
+DELTA = 0.3
+
+
+def synthetic_plan() -> central.CentralPlan:
+    """3 robots stepping 1 m in x per waypoint; waypoint w routes robot 1 -> 0 with 0.1 (w + 1)."""
+    base = np.array([[0.0, 0.0], [0.0, 2.0], [0.0, 4.0]])
+    formations = np.stack([base + [w, 0.0] for w in range(3)])
+    alphas = np.zeros((3, 3, 3, 1))
+    for w in range(3):
+        alphas[w, 1, 0, 0] = 0.1 * (w + 1)
+    return central.CentralPlan(formations, alphas)
+
+
+def test_the_next_set_is_published_only_when_every_robot_has_arrived():
+    plan = synthetic_plan()
+    state = central.CoordinatorState(waypoint=1)
+    almost = plan.formations[1].copy()
+    almost[2] += [DELTA * 1.5, 0.0]  # two arrived, one is 1.5 delta short
+    held, commands = central.coordinator_step(plan, state, almost, DELTA)
+    assert held.waypoint == 1 and all(c.waypoint == 1 for c in commands)
+    arrived = plan.formations[1] + [0.0, DELTA * 0.9]  # all within delta
+    moved, commands = central.coordinator_step(plan, state, arrived, DELTA)
+    assert moved.waypoint == 2
+    for i, c in enumerate(commands):
+        assert c.robot == i and c.waypoint == 2
+        np.testing.assert_array_equal(c.target, plan.formations[2, i])
+        np.testing.assert_array_equal(c.previous, plan.formations[1, i])  # the planned segment
+    last, _ = central.coordinator_step(plan, moved, plan.formations[2], DELTA)
+    assert last.waypoint == 2  # the last set stays
+
+
+def test_planned_routing_is_that_of_the_nearer_waypoint_formation():
+    """Kills "the coordinator always uses the current waypoint's routing" (issue 17)."""
+    plan = synthetic_plan()
+    state = central.CoordinatorState(waypoint=2)
+    near_previous = plan.formations[1] + [0.35, 0.0]  # left waypoint 1, heading to 2
+    _, commands = central.coordinator_step(plan, state, near_previous, DELTA)
+    assert commands[1].alpha[0, 0] == pytest.approx(0.2)  # waypoint 1's routing
+    near_current = plan.formations[1] + [0.65, 0.0]
+    _, commands = central.coordinator_step(plan, state, near_current, DELTA)
+    assert commands[1].alpha[0, 0] == pytest.approx(0.3)  # waypoint 2's routing
+
+
+@pytest.fixture(scope="module")
+def tee():
+    mission = load_mission("lab-tee")
+    return mission, WaypointSchedule.from_plan(plan_mission(mission, seed=0))
+
+
+def real_resolve(mission, slack_everywhere=True):
+    spec = routing_spec(mission)
+    spec = type(spec)(spec.n, spec.flows, spec.confidence, spec.receive_bound, slack_everywhere)
+    solver, matrices = RoutingSolver(spec), mission.channel().matrices
+    return spec, (lambda x: solver.solve(*matrices(x)))
+
+
+def test_the_re_solve_routes_at_the_told_positions_and_an_infeasible_one_keeps_the_last(tee):
+    mission, wp = tee
+    plan = central.CentralPlan(wp.formations, wp.alphas)
+    spec, resolve = real_resolve(mission)
+    apart = wp.formations[0] * 60.0  # hundreds of metres apart: no rate at all
+    state, commands = central.coordinator_step(plan, central.CoordinatorState(), apart, DELTA, resolve)
+    assert (state.solves, state.infeasible, state.alpha) == (1, 1, None)
+    plan_alpha = central.planned_routing(plan, state.waypoint, apart)
+    # until one is feasible, the plan's routing
+    assert all(np.array_equal(c.alpha, plan_alpha[c.robot]) for c in commands)
+    told = wp.formations[3]
+    state, commands = central.coordinator_step(plan, state, told, DELTA, resolve)
+    assert (state.solves, state.infeasible) == (2, 1)
+    alpha = np.stack([c.alpha for c in commands])
+    assert not np.allclose(alpha, wp.alphas[state.waypoint])  # re-solved, not the plan's
+    # the oracle: the same problem in cvxpy at the told positions; the routing sent meets every
+    # chance constraint (relays included) with the oracle's optimal slack
+    mean, var = mission.channel().matrices(told)
+    ref = solve_cvxpy(spec, mean, var)
+    assert ref.feasible and ref.slack > 0
+    z = norm.ppf(spec.confidence)
+    for k, f in enumerate(spec.flows):
+        for i in range(spec.n):
+            if i == f.destination:
+                continue
+            a = sum(alpha[i, j, k] * mean[i, j] - alpha[j, i, k] * mean[j, i] for j in range(spec.n))
+            sd = math.sqrt(sum(alpha[i, j, k] ** 2 * var[i, j] + alpha[j, i, k] ** 2 * var[j, i]
+                               for j in range(spec.n)))
+            need = f.a_min + ref.slack if i == f.source else ref.slack
+            assert a - z * sd >= need - 1e-5, (i, k)
+    kept, commands = central.coordinator_step(plan, state, apart, DELTA, resolve)
+    assert (kept.solves, kept.infeasible) == (3, 2)
+    np.testing.assert_array_equal(np.stack([c.alpha for c in commands]), alpha)
+
+
+def run(mission, wp, duration):
+    team = make_team("centralized", mission, wp)
+    ticks = []
+    run_to_end(simulate(mission, team, np.random.default_rng(0), duration), ticks.append)
+    return team, ticks
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 5.0])
+def test_it_re_solves_once_per_round_of_the_routing_rate(tee, rate_hz):
+    mission, wp = tee
+    mission = with_section(mission, "controller", rate_hz=rate_hz)
+    team, ticks = run(mission, wp, duration=4.0)
+    assert len(ticks) == round(4.0 * rate_hz) + 1
+    assert team.record() == {"routing": "slack_everywhere", "solves": len(ticks), "infeasible": 0}
+    planned, _ = run(with_centralized(mission, routing="planned"), wp, duration=4.0)
+    assert planned.record()["solves"] == 0
+
+
+def drive(mission, wp, rounds, drop=(), failed=None, fail_at=0):
+    """The team on a fixed link matrix, last round's messages delivered (less those dropped)."""
+    team = make_team("centralized", mission, wp)
+    assert isinstance(team, CentralizedTeam)
+    rng = np.random.default_rng(0)
+    x = mission.starts.copy()
+    n = len(x)
+    p = np.full((n, n), 0.9)
+    np.fill_diagonal(p, 0.0)
+    links = LinkState(p, np.zeros((n, n)), p, np.ones((n, n)))
+    transport = IdealTransport(n, rng)
+    outs = []
+    for r in range(rounds):
+        alive = np.ones(n, dtype=bool)
+        if failed is not None and r >= fail_at:
+            alive[failed] = False
+        inboxes = [[m for m in box if not isinstance(m.message, drop)] if drop else box
+                   for box in transport.collect(links, alive, rng)]
+        out = team.round(r * 0.1, x.copy(), alive, inboxes)
+        transport.send([m for m in out.outbox if alive[m.sender]], r * 0.1)
+        outs.append(out)
+        x = x + 0.1 * np.where(alive[:, None], out.velocity, 0.0)
+    return team, outs, x
+
+
+def test_its_messages_are_what_the_team_acts_on(tee):
+    """Drop the commands: nobody moves or routes. Drop the reports: no release after the first."""
+    mission, wp = tee
+    team, outs, _ = drive(mission, wp, 120)
+    assert team.coordinator.waypoint >= 4  # the baseline: the plan goes on
+    _, outs, x = drive(mission, wp, 120, drop=(CoordinatorCommand,))
+    np.testing.assert_array_equal(x, mission.starts)
+    assert all((o.alpha == 0).all() for o in outs)
+    deaf, outs, x = drive(mission, wp, 120, drop=(PositionReport,))
+    assert deaf.coordinator.waypoint == 1  # it still believes the start formation
+    np.testing.assert_allclose(deaf.known, mission.starts)
+    np.testing.assert_allclose(x, wp.formations[1], atol=DELTA)  # the robots wait at waypoint 1
+
+
+def test_a_failed_robot_holds_the_team_and_keeps_its_last_told_position(tee):
+    mission, wp = tee
+    relay = mission.index("relay")
+    team, outs, _ = drive(mission, wp, 150, failed=relay, fail_at=20)
+    at_failure = int(outs[20].waypoint.max())
+    assert team.coordinator.waypoint <= at_failure + 1  # at most the set it had already reached
+    assert team.coordinator.solves == 150  # the coordinator keeps re-solving around it
+    told = team.known[relay].copy()
+    assert np.linalg.norm(told - mission.starts[relay]) > 0.5  # it had moved and reported
+    assert all((o.velocity[relay] == 0).all() and (o.alpha[relay] == 0).all() for o in outs[20:])
+    others = [i for i in range(len(mission.ids)) if i != relay]
+    assert np.abs(outs[-1].velocity[others]).max() < 1e-6  # the others wait at their waypoints
+
+
+def test_run_json_records_the_re_solves(tee, tmp_path):
+    mission, _ = tee
+    plan = plan_mission(mission, seed=0)
+    run_trial(TrialJob(mission.source, plan.model_dump_json(), "centralized", 0, 3, 1.0, str(tmp_path)))
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["coordinator"] == {"routing": "slack_everywhere", "solves": 11, "infeasible": 0}
