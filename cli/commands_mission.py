@@ -12,9 +12,9 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console
-from commsnav.core import safeio
 from commsnav.core.mission import Mission, MissionSpec
 from commsnav.core.mission.loader import load_mission
+from commsnav.runlog import safewrite
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
@@ -139,7 +139,7 @@ def show(
     """Draw a mission: map, locations, robots by role, the task and the start links."""
     from commsnav.cli import draw
 
-    safeio.check_target(output)
+    safewrite.check_target(output)
     loaded = load_mission(mission)
     fig, ax = draw.new_figure(loaded.map)
     draw.draw_map(ax, loaded.map)

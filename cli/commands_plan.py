@@ -13,10 +13,10 @@ from rich.table import Table
 
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.core import safeio
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import Plan, plan_mission
 from commsnav.core.planner import Progress as PlanProgress
+from commsnav.runlog import safewrite
 
 MissionArg = Annotated[
     str, typer.Argument(help="Mission file, or the name of a bundled mission (e.g. levine-corner).")
@@ -77,7 +77,7 @@ def plan(
     """
     for target in (output, plot):
         if target is not None:
-            safeio.check_target(target)  # before planning, not after
+            safewrite.check_target(target)  # before planning, not after
     loaded = load_mission(mission)
     if as_json:
         result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm)

@@ -16,6 +16,7 @@ from commsnav.cli.report_markdown import write_report
 from commsnav.cli.report_patrol import patrol_rate_map, patrol_rate_vs_distance
 from commsnav.cli.summary import print_summary, summarise
 from commsnav.core import safeio
+from commsnav.runlog import safewrite
 from commsnav.runlog.analysis import RunSet, event_pairs, load_runs, recomputed_meta
 from commsnav.runlog.sweep.store import is_sweep_dir
 
@@ -98,7 +99,7 @@ def build_report(
         DataError: a run file is missing, truncated or garbled.
     """
     runs = load_runs(run_dirs)
-    safeio.make_dirs(output)
+    safewrite.make_dirs(output)
     summary, per_run = summaries(runs)
     result = ReportResult(output, output / "report.md", runs, summary, per_run)
     for run in runs:

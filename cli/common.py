@@ -16,8 +16,8 @@ from rich.console import Console
 from rich.markup import escape
 
 from commsnav.cli import interrupts
-from commsnav.core import safeio
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
+from commsnav.runlog import safewrite
 from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
@@ -108,12 +108,12 @@ def write_crash_dump(text: str) -> Path | None:
 
 
 def write_text(path: Path, text: str) -> None:
-    """Replace a file whole with text (:func:`commsnav.core.safeio.atomic_write`).
+    """Replace a file whole with text (:func:`commsnav.runlog.safewrite.atomic_write`).
 
     Raises:
         DataError: the path cannot be written; a previous file is left as it was.
     """
-    safeio.atomic_write(path, text)
+    safewrite.atomic_write(path, text)
 
 
 def write_json(path: Path, value: Any) -> None:

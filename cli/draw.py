@@ -21,9 +21,9 @@ from matplotlib.patches import Circle  # noqa: E402
 from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 from shapely.geometry import MultiPolygon, Polygon  # noqa: E402
 
-from commsnav.core import safeio  # noqa: E402
 from commsnav.core.maps import Map  # noqa: E402
 from commsnav.core.mission import Mission  # noqa: E402
+from commsnav.runlog import safewrite  # noqa: E402
 
 ROLE_COLOURS = {"access_point": "#d62728", "support": "#1f77b4", "sensing": "#2ca02c"}
 RATE_CMAP = "viridis"
@@ -156,7 +156,7 @@ def write_png(fig: Figure, path: Path, **options: Any) -> None:
     """Render a figure to PNG bytes and replace ``path`` with them whole; close the figure.
 
     The name is used as given (matplotlib would add ``.png`` to a name without a suffix), and
-    a failed write leaves the previous file as it was (:func:`commsnav.core.safeio.atomic_write`).
+    a failed write leaves the previous file as it was (:func:`commsnav.runlog.safewrite.atomic_write`).
 
     Raises:
         DataError: the path cannot be written.
@@ -166,4 +166,4 @@ def write_png(fig: Figure, path: Path, **options: Any) -> None:
         fig.savefig(buffer, format="png", **options)
     finally:
         plt.close(fig)
-    safeio.atomic_write(path, buffer.getvalue())
+    safewrite.atomic_write(path, buffer.getvalue())

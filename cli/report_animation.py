@@ -32,6 +32,7 @@ from commsnav.cli.report_figures import ROBOT_COLOURS, WITH_EVENT, FigureFile, d
 from commsnav.core import safeio
 from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.mission import Mission
+from commsnav.runlog import safewrite
 from commsnav.runlog.analysis import event_intervals
 from commsnav.runlog.reader import TrialLog
 
@@ -105,7 +106,7 @@ def write_mp4(ffmpeg: str, images: list[Image.Image], path: Path) -> str | None:
         proc = subprocess.run(cmd, input=frames, capture_output=True, check=False)
         if proc.returncode != 0 or not out.is_file():
             return proc.stderr.decode(errors="replace").strip() or f"exit code {proc.returncode}"
-        safeio.atomic_write(path, safeio.read_regular(out, safeio.LIMITS["log"]))
+        safewrite.atomic_write(path, safeio.read_regular(out, safeio.LIMITS["log"]))
     return None
 
 
@@ -192,7 +193,7 @@ def animate_trial(
     gif = io.BytesIO()
     images[0].save(gif, format="GIF", save_all=True, append_images=images[1:],
                    duration=int(1000 / PLAYBACK_FPS), loop=0)
-    safeio.atomic_write(path, gif.getvalue())
+    safewrite.atomic_write(path, gif.getvalue())
     ffmpeg = shutil.which("ffmpeg")
     problem = None
     if ffmpeg:

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from commsnav.cli.report_figures import FigureFile
-from commsnav.core import safeio
+from commsnav.runlog import safewrite
 from commsnav.runlog.analysis import RunSet, event_description, event_intervals, recomputed_outcome
 from commsnav.runlog.writer import versions
 
@@ -130,4 +130,4 @@ def write_report(
     parts += ["## Trials", "", trials_table(runs), ""]
     if notes:
         parts += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
-    safeio.atomic_write(path, "\n".join(parts))
+    safewrite.atomic_write(path, "\n".join(parts))

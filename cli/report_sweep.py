@@ -20,9 +20,9 @@ from commsnav.cli import common
 from commsnav.cli.common import console, err_console
 from commsnav.cli.report_figures import DPI, FigureFile, save, system_colour
 from commsnav.cli.report_markdown import fmt, table
-from commsnav.core import safeio
 from commsnav.core.confidence import Estimate
 from commsnav.core.errors import DataError
+from commsnav.runlog import safewrite
 from commsnav.runlog.sweep.results import Group, SweepResults, by_parameter, read_sweep
 from commsnav.runlog.writer import versions
 
@@ -99,7 +99,7 @@ def build_sweep_report(root: Path, output: Path, on_trial: Any = None) -> SweepR
         DataError: a file of the sweep is missing or garbled.
     """
     results = read_sweep(root, on_trial)
-    safeio.make_dirs(output)
+    safewrite.make_dirs(output)
     groups = {key: by_parameter(results, key) for key in results.parameters}
     report = SweepReport(output, output / "report.md", results, groups)
     for n, (key, rows) in enumerate(groups.items()):
@@ -211,7 +211,7 @@ def _write_markdown(report: SweepReport) -> None:
                   [[str(t.point), t.system, str(t.trial), t.reason] for t in failed]), ""]
     if res.notes:
         parts += ["## Notes", ""] + [f"- {n}" for n in res.notes] + [""]
-    safeio.atomic_write(report.markdown, "\n".join(parts))
+    safewrite.atomic_write(report.markdown, "\n".join(parts))
 
 
 def _group_table(groups: list[Group]) -> str:

@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from commsnav.cli import interrupts
-from commsnav.core import safeio
 from commsnav.core.errors import CommsnavError
+from commsnav.runlog import safewrite
 from commsnav.runlog.files import read_json, to_jsonable
 from commsnav.runlog.trials import TrialJob, failure, run_trial
 
@@ -189,7 +189,7 @@ def record_failure(job: TrialJob, error: dict[str, Any]) -> dict[str, Any]:
     meta.update(status=status, error=error)
     if path.parent.is_dir():
         try:
-            safeio.atomic_write(path, json.dumps(to_jsonable(meta), indent=2) + "\n")
+            safewrite.atomic_write(path, json.dumps(to_jsonable(meta), indent=2) + "\n")
         except CommsnavError:
             pass
     return meta

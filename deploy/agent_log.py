@@ -21,8 +21,8 @@ import numpy as np
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission.task import resolve_task
-from commsnav.core.safeio import RowFile
 from commsnav.deploy.traffic import FLOW_COLUMNS
+from commsnav.runlog.safewrite import RowFile
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog, csv_text
 
 if TYPE_CHECKING:
@@ -32,7 +32,7 @@ RADIO_COLUMNS = ("t", "robot", "heard", "rssi_dbm", "chunks", "late")
 
 
 class _Csv:
-    """A CSV that grows by whole rows (:class:`~commsnav.core.safeio.RowFile`, resumed)."""
+    """A CSV that grows by whole rows (:class:`~commsnav.runlog.safewrite.RowFile`, resumed)."""
 
     def __init__(self, path: Path, header: tuple[str, ...]) -> None:
         self.file = RowFile(path, csv_text([header]), resume=True)

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 from commsnav.core.control.auth import OVERHEAD
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
-from commsnav.core.safeio import RowFile
 from commsnav.deploy.wire import (
     ALL,
     HELLO,
@@ -52,6 +51,7 @@ from commsnav.deploy.wire import (
 )
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.runlog.safewrite import RowFile
 from commsnav.runlog.writer import csv_text
 
 if TYPE_CHECKING:

@@ -4,7 +4,7 @@
 directory that already holds a run (its plan.json, summary.json, a trial's log, a robot's
 log) is refused unless the user passes ``--overwrite``; then the old run's files, and only
 those, are removed first. Their logs are never appended to
-(:class:`commsnav.core.safeio.RowFile` refuses an existing file); only a real robot's agent
+(:class:`commsnav.runlog.safewrite.RowFile` refuses an existing file); only a real robot's agent
 restarted into its own directory continues its log (docs/deploy.md).
 """
 
@@ -15,8 +15,8 @@ import re
 import stat
 from pathlib import Path
 
-from commsnav.core import safeio
 from commsnav.core.errors import DataError
+from commsnav.runlog import safewrite
 
 RUN_FILES = ("plan.json", "summary.json", "run.json", "log.csv", "routes.csv", "radio.csv", "flows.csv",
              "team.csv")
@@ -70,7 +70,7 @@ def check_run_dir(directory: Path, overwrite: bool) -> list[Path]:
     directory = Path(directory)
     if os.path.lexists(directory) and not directory.is_dir():
         raise DataError(directory, 0, "exists and is not a directory (give a directory for the run)")
-    safeio.check_target(directory / "run.json")
+    safewrite.check_target(directory / "run.json")
     parts = run_parts(directory) if directory.is_dir() else []
     if parts and not overwrite:
         shown = ", ".join(str(p.relative_to(directory)) for p in parts[:4])
@@ -91,7 +91,7 @@ def prepare_run_dir(directory: Path, overwrite: bool) -> Path:
     parts = check_run_dir(directory, overwrite)
     if parts:
         clear_run(Path(directory), parts)
-    return safeio.make_dirs(Path(directory))
+    return safewrite.make_dirs(Path(directory))
 
 
 def clear_run(directory: Path, parts: list[Path] | None = None) -> None:

@@ -17,7 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from commsnav.core import safeio
+from commsnav.runlog import safewrite
 from commsnav.runlog.files import to_jsonable
 
 BASE_COLUMNS = ("t", "robot", "role", "x", "y", "waypoint", "speed", "stalled", "failed")
@@ -64,14 +64,14 @@ class RunLog:
     def __init__(self, directory: Path, flow_labels: Sequence[str], meta: dict[str, Any],
                  resume: bool = False, extra_columns: Sequence[str] = ()) -> None:
         self.directory = directory
-        safeio.make_dirs(directory)
+        safewrite.make_dirs(directory)
         self.csv_path = directory / "log.csv"
         self.routes_path = directory / "routes.csv"
         self.json_path = directory / "run.json"
         self.meta = {**meta, "status": "running", "started": _now(), "versions": versions()}
         self._cols = columns(flow_labels, extra_columns)
-        self._file = safeio.RowFile(self.csv_path, csv_text([self._cols]), resume)
-        self._routes_file = safeio.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]), resume)
+        self._file = safewrite.RowFile(self.csv_path, csv_text([self._cols]), resume)
+        self._routes_file = safewrite.RowFile(self.routes_path, csv_text([ROUTE_COLUMNS]), resume)
         self._writes = 0
         self.write_meta()
 
@@ -95,7 +95,7 @@ class RunLog:
 
     def write_meta(self) -> None:
         """(Re)write run.json atomically."""
-        safeio.atomic_write(self.json_path, json.dumps(to_jsonable(self.meta), indent=2) + "\n")
+        safewrite.atomic_write(self.json_path, json.dumps(to_jsonable(self.meta), indent=2) + "\n")
 
     def close(self) -> None:
         """Close the CSVs (fsynced); closing twice is fine."""

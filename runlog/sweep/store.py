@@ -22,9 +22,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from commsnav.core import safeio
 from commsnav.core.errors import DataError
 from commsnav.core.sweep import Sweep, SweepPoint
+from commsnav.runlog import safewrite
 from commsnav.runlog.files import read_json, to_jsonable
 from commsnav.runlog.sweep.tasks import PlanResult, TrialResult, unpack_csv
 
@@ -34,8 +34,8 @@ PLAN_DONE = ("planned", "infeasible", "no_plan", "invalid")  # a point in one of
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write a file whole, or leave the previous one (:func:`commsnav.core.safeio.atomic_write`)."""
-    safeio.atomic_write(path, data)
+    """Write a file whole, or leave the previous one (:func:`commsnav.runlog.safewrite.atomic_write`)."""
+    safewrite.atomic_write(path, data)
 
 
 def write_json(path: Path, value: Any) -> None:

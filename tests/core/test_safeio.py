@@ -11,6 +11,7 @@ import pytest
 
 from commsnav.core import safeio
 from commsnav.core.errors import DataError
+from commsnav.runlog import safewrite
 
 
 def test_reads_a_regular_file_within_its_limit(tmp_path):
@@ -46,17 +47,17 @@ def test_text_must_be_utf8(tmp_path):
 
 def test_atomic_write_replaces_whole_and_leaves_no_temporary(tmp_path):
     target = tmp_path / "sub" / "plan.json"
-    safeio.atomic_write(target, "one")
-    safeio.atomic_write(target, b"two")
+    safewrite.atomic_write(target, "one")
+    safewrite.atomic_write(target, b"two")
     assert target.read_text() == "two" and os.listdir(tmp_path / "sub") == ["plan.json"]
-    assert stat.S_IMODE(target.stat().st_mode) == safeio.FILE_MODE
+    assert stat.S_IMODE(target.stat().st_mode) == safewrite.FILE_MODE
 
 
 def test_atomic_write_replaces_a_link_not_what_it_names(tmp_path):
     victim = tmp_path / "victim"
     victim.write_text("keep")
     (tmp_path / "out.json").symlink_to(victim)
-    safeio.atomic_write(tmp_path / "out.json", "new")
+    safewrite.atomic_write(tmp_path / "out.json", "new")
     assert victim.read_text() == "keep" and not (tmp_path / "out.json").is_symlink()
 
 
@@ -65,25 +66,25 @@ def test_atomic_write_refuses(tmp_path, target):
     (tmp_path / "file").write_text("x")
     path = {"dir": tmp_path, "under-file": tmp_path / "file" / "x"}.get(target, target)
     with pytest.raises(DataError):
-        safeio.atomic_write(path, "data")
+        safewrite.atomic_write(path, "data")
     assert (tmp_path / "file").read_text() == "x"
 
 
 def test_row_file_is_new_and_skips_a_repeated_batch(tmp_path):
-    rows = safeio.RowFile(tmp_path / "log.csv", "a,b\n")
+    rows = safewrite.RowFile(tmp_path / "log.csv", "a,b\n")
     rows.write("1,2\n", batch=0)
     rows.write("1,2\n", batch=0)  # the same batch again, after an interrupt: not doubled
     rows.write("3,4\n", batch=1)
     rows.close()
     assert (tmp_path / "log.csv").read_text() == "a,b\n1,2\n3,4\n"
     with pytest.raises(DataError, match="never appended"):
-        safeio.RowFile(tmp_path / "log.csv")
+        safewrite.RowFile(tmp_path / "log.csv")
 
 
 def test_row_file_never_opens_through_a_link(tmp_path):
     (tmp_path / "log.csv").symlink_to(tmp_path / "elsewhere.csv")
     with pytest.raises(DataError):
-        safeio.RowFile(tmp_path / "log.csv")
+        safewrite.RowFile(tmp_path / "log.csv")
     assert not (tmp_path / "elsewhere.csv").exists()
 
 
@@ -100,16 +101,16 @@ def test_image_header_is_checked_before_decoding(tmp_path):
 def test_safe_names():
     assert safeio.safe_name("../../etc/passwd") == "etc-passwd"
     assert safeio.safe_name("...") == "unnamed" and safeio.safe_name("", "run") == "run"
-    assert safeio.child(Path("/r"), "a/../b") == Path("/r/a-..-b")  # one component
+    assert safewrite.child(Path("/r"), "a/../b") == Path("/r/a-..-b")  # one component
 
 
 def test_a_resumed_row_file_continues_after_its_last_complete_row(tmp_path):
     path = tmp_path / "radio.csv"
     path.write_text("a,b\n1,2\n3,")  # a restarted agent: its last row was cut
-    rows = safeio.RowFile(path, "a,b\n", resume=True)
+    rows = safewrite.RowFile(path, "a,b\n", resume=True)
     rows.write("5,6\n")
     rows.close()
     assert path.read_text() == "a,b\n1,2\n5,6\n"
     (tmp_path / "link.csv").symlink_to(path)
     with pytest.raises(DataError):
-        safeio.RowFile(tmp_path / "link.csv", "a,b\n", resume=True)
+        safewrite.RowFile(tmp_path / "link.csv", "a,b\n", resume=True)
