@@ -64,6 +64,11 @@ def test_core_prints_nothing_and_reads_files_only_in_the_loader():
         file_io = re.search(r"\bopen\(|\.read_text\(|\.read_bytes\(|\.write_", text)
         if rel not in ("core/mission/loader.py", "core/safeio.py") and file_io:
             offenders.append(f"{rel}: file I/O")
+        writes = re.search(
+            r"os\.(write|replace|rename|unlink|mkdir|makedirs|ftruncate)\(|O_WRONLY|O_RDWR|mkstemp", text
+        )
+        if writes:  # core/safeio.py reads; writing is runlog/safewrite.py
+            offenders.append(f"{rel}: writes files")
     assert not offenders, offenders
 
 
