@@ -213,7 +213,11 @@ def _stall_stats(stall: RunSet, base: RunSet, system: str) -> dict[str, float] |
         k = s.task_index
 
         def moved(trial: TrialLog, lo: float = t0, hi: float = end, k: int = k) -> float:
-            return metrics.path_length(trial.positions[(trial.t >= lo) & (trial.t <= hi), k])
+            # How far the robot got from where it was when the stall began (its largest
+            # excursion over the window), not the path length: a robot held in place that
+            # jitters by centimetres has a long path and has still halted.
+            xy = trial.positions[(trial.t >= lo) & (trial.t <= hi), k]
+            return float(np.max(np.linalg.norm(xy - xy[0], axis=1))) if len(xy) else 0.0
 
         post = s.t >= t1
         rows.append({
@@ -283,9 +287,9 @@ def stall_claims(stall: RunSet, base: RunSet, tag: str = "4.2") -> list[Claim]:
         out.append(Claim(
             f"{tag}-e", "4.2", f"{name}Under the stall the hybrid's sensing robot halts",
             "text of 4.2: 'the sensing robot halting its motion'",
-            f"sensing robot travelled {sh['moved']:.1f} m over the overlap vs {sh['moved_base']:.1f} m "
-            "in the no-stall run at the same times",
-            "travelled < 25% of the no-stall distance (or < 1 m)",
+            f"sensing robot got at most {sh['moved']:.1f} m from where it was when the stall began, over "
+            f"the overlap, vs {sh['moved_base']:.1f} m in the no-stall run at the same times",
+            "largest excursion < 25% of the no-stall one (or < 1 m)",
             bool(sh["moved"] < max(1.0, 0.25 * sh["moved_base"]))))
     return out
 
