@@ -202,6 +202,15 @@ def _nanmean(values: list[float]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
+def largest_excursion(xy: np.ndarray) -> float:
+    """How far a robot got from its first position, over a window of positions (T, 2).
+
+    Not the path length: a robot held in place that jitters by centimetres has a long path
+    and has still halted (claim 4.2-e).
+    """
+    return float(np.max(np.linalg.norm(xy - xy[0], axis=1))) if len(xy) else 0.0
+
+
 def _stall_stats(stall: RunSet, base: RunSet, system: str) -> dict[str, float] | None:
     """Paired statistics of a system's runs with and without the stall (None without pairs)."""
     pairs = _pairs(stall, base, system)
@@ -213,11 +222,7 @@ def _stall_stats(stall: RunSet, base: RunSet, system: str) -> dict[str, float] |
         k = s.task_index
 
         def moved(trial: TrialLog, lo: float = t0, hi: float = end, k: int = k) -> float:
-            # How far the robot got from where it was when the stall began (its largest
-            # excursion over the window), not the path length: a robot held in place that
-            # jitters by centimetres has a long path and has still halted.
-            xy = trial.positions[(trial.t >= lo) & (trial.t <= hi), k]
-            return float(np.max(np.linalg.norm(xy - xy[0], axis=1))) if len(xy) else 0.0
+            return largest_excursion(trial.positions[(trial.t >= lo) & (trial.t <= hi), k])
 
         post = s.t >= t1
         rows.append({
