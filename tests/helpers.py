@@ -20,3 +20,37 @@ OLD_RADIO_DBM = -43.0  # the bundled Levine missions' L0 before the shared mediu
 def old_simulator(mission):
     """A bundled Levine mission as the simulator ran it before issue 10: the old world, the old radio."""
     return old_world(with_channel(mission, l0_dbm=OLD_RADIO_DBM))
+
+
+def drive_team(team, starts, rounds, *, seed=0, dt=0.1, failed=None, fail_at=0, drop=()):
+    """A team's rounds in a synthetic world: every link succeeds with 0.9, positions integrate
+    the commands, a round's messages reach the next round on the free side channel less the
+    bodies of the types in ``drop``; robot ``failed`` fails at round ``fail_at``.
+
+    Returns:
+        The TeamOutput of every round and the final positions.
+    """
+    import numpy as np
+
+    from commsnav.core.sim.transport import IdealTransport
+    from commsnav.core.sim.truth import LinkState
+
+    rng = np.random.default_rng(seed)
+    x = np.array(starts, dtype=float)
+    n = len(x)
+    p = np.full((n, n), 0.9)
+    np.fill_diagonal(p, 0.0)
+    links = LinkState(p, np.zeros((n, n)), p, np.ones((n, n)))
+    transport = IdealTransport(n, rng)
+    outputs = []
+    for r in range(rounds):
+        alive = np.ones(n, dtype=bool)
+        if failed is not None and r >= fail_at:
+            alive[failed] = False
+        inboxes = [[m for m in box if not isinstance(m.message, drop)]
+                   for box in transport.collect(links, alive, rng)]
+        out = team.round(r * dt, x.copy(), alive, inboxes)
+        transport.send(out.outbox, r * dt)
+        outputs.append(out)
+        x = x + dt * np.where(alive[:, None], out.velocity, 0.0)
+    return outputs, x

@@ -24,10 +24,8 @@ from commsnav.core.routing import RoutingSolver
 from commsnav.core.routing.oracle import solve_cvxpy
 from commsnav.core.sim.runner import run_to_end, simulate
 from commsnav.core.sim.systems import CentralizedTeam, make_team
-from commsnav.core.sim.transport import IdealTransport
-from commsnav.core.sim.truth import LinkState
 from commsnav.runlog.trials import TrialJob, run_trial
-from helpers import with_centralized, with_section
+from helpers import drive_team, with_centralized, with_section
 
 DELTA = 0.3
 
@@ -142,24 +140,7 @@ def drive(mission, wp, rounds, drop=(), failed=None, fail_at=0):
     """The team on a fixed link matrix, last round's messages delivered (less those dropped)."""
     team = make_team("centralized", mission, wp)
     assert isinstance(team, CentralizedTeam)
-    rng = np.random.default_rng(0)
-    x = mission.starts.copy()
-    n = len(x)
-    p = np.full((n, n), 0.9)
-    np.fill_diagonal(p, 0.0)
-    links = LinkState(p, np.zeros((n, n)), p, np.ones((n, n)))
-    transport = IdealTransport(n, rng)
-    outs = []
-    for r in range(rounds):
-        alive = np.ones(n, dtype=bool)
-        if failed is not None and r >= fail_at:
-            alive[failed] = False
-        inboxes = [[m for m in box if not isinstance(m.message, drop)] if drop else box
-                   for box in transport.collect(links, alive, rng)]
-        out = team.round(r * 0.1, x.copy(), alive, inboxes)
-        transport.send([m for m in out.outbox if alive[m.sender]], r * 0.1)
-        outs.append(out)
-        x = x + 0.1 * np.where(alive[:, None], out.velocity, 0.0)
+    outs, x = drive_team(team, mission.starts, rounds, drop=drop, failed=failed, fail_at=fail_at)
     return team, outs, x
 
 

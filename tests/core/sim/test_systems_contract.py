@@ -16,11 +16,8 @@ import pytest
 from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.core.sim.runner import TeamOutput
 from commsnav.core.sim.systems import SYSTEMS, make_team
-from commsnav.core.sim.transport import IdealTransport
-from commsnav.core.sim.truth import LinkState
-from helpers import with_world
+from helpers import drive_team, with_world
 
 ROUNDS = 60
 DT = 0.1
@@ -37,22 +34,8 @@ def tee(request):
 
 def drive(mission, schedule, system, seed, fail_at=None, failed_robot=None):
     team = make_team(system, mission, schedule)
-    rng = np.random.default_rng(seed)
-    x = mission.starts.copy()
-    n = len(x)
-    p = np.full((n, n), 0.9)
-    np.fill_diagonal(p, 0.0)
-    links = LinkState(p, np.zeros((n, n)), p, np.ones((n, n)))
-    transport = IdealTransport(n, rng)
-    outputs: list[TeamOutput] = []
-    for r in range(ROUNDS):
-        alive = np.ones(n, dtype=bool)
-        if fail_at is not None and r >= fail_at:
-            alive[failed_robot] = False
-        out = team.round(r * DT, x.copy(), alive, transport.collect(links, alive, rng))
-        transport.send(out.outbox, r * DT)
-        outputs.append(out)
-        x = x + DT * np.where(alive[:, None], out.velocity, 0.0)
+    outputs, _ = drive_team(team, mission.starts, ROUNDS, seed=seed, dt=DT, failed=failed_robot,
+                            fail_at=ROUNDS if fail_at is None else fail_at)
     return outputs
 
 
