@@ -48,6 +48,7 @@ __all__ = [
     "central_initial",
     "central_step",
     "coordinator_step",
+    "planned_routing",
 ]
 
 CentralRouting = Literal["slack_everywhere", "slack_at_sources", "planned"]

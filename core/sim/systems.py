@@ -4,7 +4,8 @@
   runs :func:`commsnav.core.control.controller.step` on the messages it heard and broadcasts
   its own.
 * ``centralized`` (section 3.1): the plan executed with synchronised waypoints by a
-  coordinator on the access point, with the planner's routing. Every round each robot sends
+  coordinator on the access point, its routing re-solved every round at the positions it was
+  told (``centralized.routing``, docs/systems.md). Every round each robot sends
   the coordinator a :class:`~commsnav.core.control.messages.PositionReport` and the
   coordinator sends every robot a :class:`~commsnav.core.control.messages.CoordinatorCommand`
   (multi-hop unicasts through the team on the shared medium); a robot acts on the last
