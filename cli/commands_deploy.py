@@ -28,8 +28,9 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner.plan import Plan
-from commsnav.deploy.agent import Agent, TrafficOptions, plan_of
+from commsnav.deploy.agent import Agent, TrafficOptions
 from commsnav.deploy.hardware import HardwareOptions, open_hardware, parse_pose
+from commsnav.deploy.plans import plan_of
 from commsnav.deploy.rehearsal import Rehearsal, RehearsalOptions, base_robot
 from commsnav.deploy.runs import RunResult, run_base, run_robot
 from commsnav.drivers.base import Geometry, Wiring

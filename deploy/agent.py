@@ -24,7 +24,6 @@ alpha_src,m^k)``: the shares the neighbours announce towards this robot times th
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -32,7 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from commsnav.core.arrays import FloatArray
-from commsnav.core.control.configs import WaypointSchedule, controller_configs
+from commsnav.core.control.configs import controller_configs
 from commsnav.core.control.controller import ControllerConfig, ControllerState, start_state, step
 from commsnav.core.control.curator import CuratorState
 from commsnav.core.control.received import ReceivedMessage
@@ -40,6 +39,7 @@ from commsnav.core.kinematics import centre_pose, point_of
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import flow_labels, routing_spec
 from commsnav.deploy.agent_log import AgentLog
+from commsnav.deploy.plans import own_schedule
 from commsnav.deploy.traffic import FlowTraffic
 from commsnav.deploy.wire import FLOW, RUNNING, STATUS, STOP, RobotPlan, Status, Stop, WireError
 from commsnav.drivers.clock import Clock
@@ -174,6 +174,7 @@ class Agent:
             opts.packet_size,
             opts.udp_in,
             opts.udp_out,
+            lag=int(np.ceil(sim.packet_rate / mission.spec.controller.rate_hz - 1e-9)),  # one round's slots
         )
         self.rows: dict[int, FloatArray] = {}  # latest routing row (N, K) heard from each robot
         self.received: list[ReceivedMessage] = []  # this round's messages with seq and RSSI
@@ -380,30 +381,3 @@ class Agent:
     def _start_pose(self) -> FloatArray:
         return centre_pose(self.mission.starts[self.index], 0.0, self.offset)
 
-
-def own_schedule(mission: Mission, index: int, plan: RobotPlan) -> WaypointSchedule:
-    """A schedule whose column ``index`` is this robot's plan (the controller reads only its own)."""
-    w, n, k = len(plan.times), len(mission.ids), len(mission.spec.flows)
-    formations = np.broadcast_to(mission.starts, (w, n, 2)).copy()
-    formations[:, index] = plan.waypoints
-    return WaypointSchedule(np.asarray(plan.times, dtype=np.float64), formations, np.zeros((w, n, n, k)))
-
-
-def robot_plans(times: FloatArray, formations: FloatArray) -> list[RobotPlan]:
-    """Every robot's part of a plan (times (W,), formations (W, N, 2))."""
-    return [
-        RobotPlan(
-            np.asarray(times, dtype=np.float64).copy(), np.asarray(formations[:, i], dtype=np.float64).copy()
-        )
-        for i in range(formations.shape[1])
-    ]
-
-
-def plan_of(plan: Any, index: int) -> RobotPlan:
-    """Robot ``index``'s part of a :class:`~commsnav.core.planner.plan.Plan`."""
-    return robot_plans(plan.times_array(), plan.formations_array())[index]
-
-
-def last_waypoint(rows: Sequence[dict[str, str]]) -> int:
-    """The waypoint of the last row of a log (0 for none)."""
-    return int(float(rows[-1]["waypoint"])) if rows else 0

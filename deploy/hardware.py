@@ -22,7 +22,8 @@ from commsnav.core.errors import CommsnavError
 from commsnav.core.kinematics import centre_pose
 from commsnav.core.mission import Mission
 from commsnav.core.planner.plan import Plan
-from commsnav.deploy.agent import Agent, StaticBase, plan_of
+from commsnav.deploy.agent import Agent, StaticBase
+from commsnav.deploy.plans import plan_of
 from commsnav.drivers.base import Geometry, RoboClawBase, Wiring
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.errors import HardwareError

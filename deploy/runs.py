@@ -18,10 +18,11 @@ from typing import Any
 
 from commsnav.core.errors import CommsnavError
 from commsnav.core.mission import Mission
-from commsnav.deploy.agent import Agent, TrafficOptions, robot_plans
+from commsnav.deploy.agent import Agent, TrafficOptions
 from commsnav.deploy.base_station import BaseStation
 from commsnav.deploy.hardware import Hardware
 from commsnav.deploy.onboard import RobotDuties, wait_for_start
+from commsnav.deploy.plans import robot_plans
 from commsnav.deploy.wire import RobotPlan
 from commsnav.drivers.clock import Clock
 

@@ -12,9 +12,11 @@ The same rules as the simulator's packet network (``core/sim/network.py``), on r
   retransmission the simulator assumes), so a relay forwards at most what it received;
 * relays queue ``DEFAULT_QUEUE_CAP`` packets per flow (an arrival to a full queue is dropped,
   as is a packet routed back to its own source);
-* the destination counts each (flow, sequence number) once, and its delivered rate is
-  :class:`~commsnav.core.sim.network.SlidingRate` over ``window`` seconds of slots: packets per
-  slot, 1.0 a perfect link used all the time, exactly as the simulator logs it.
+* a packet carries the start of the source's slot it was sent in; the destination counts each
+  (flow, sequence number) once, and its delivered rate is :class:`~.delivered.DeliveredWindow`
+  over ``window`` seconds of the source's slots (ending ``lag`` slots back, one controller
+  round): packets per slot, 1.0 a perfect link used all the time, normalised as the simulator's
+  :class:`~commsnav.core.sim.network.SlidingRate`, and never above 1.
 
 A slot's decision is made when the agent's round comes (10 Hz, ~5 slots at once), so packets
 leave in bursts of a round's slots; the counts per slot are the simulator's.
@@ -32,7 +34,8 @@ import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.auth import OVERHEAD
-from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, SlidingRate, slots_between
+from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, slots_between
+from commsnav.deploy.delivered import DeliveredWindow
 from commsnav.deploy.wire import FLOW, FLOW_HEADER, FlowPacket, WireError, test_pattern
 from commsnav.drivers.radio import ControlFrame, RadioLink
 
@@ -48,6 +51,7 @@ FLOW_COLUMNS = (
     "dropped",
     "tx_failed",
     "max_hops",
+    "counted",
     "rate",
     "estimate",
 )
@@ -62,9 +66,16 @@ class FlowCounters:
     received: int = 0  # distinct packets that arrived here as the destination
     dropped: int = 0  # full queue, back at the source, or a UDP datagram too big
     tx_failed: int = 0  # unicasts the XBee could not deliver (the packet was queued again)
-    duplicates: int = 0
+    duplicates: int = 0  # packets that arrived again at the destination (not counted twice)
+    late: int = 0  # distinct packets that arrived after their slot left the rate window
     max_hops: int = 0
     hops: dict[int, int] = field(default_factory=dict)  # at the destination: packets by hop count
+
+
+def slot_of(t: float, packet_rate: float, floor: bool = False) -> int:
+    """The slot that starts at mission time ``t`` (``floor``: the slot under way at ``t``)."""
+    x = t * packet_rate
+    return int(np.floor(x + 1e-9)) if floor else int(round(x))
 
 
 class FlowTraffic:
@@ -78,6 +89,7 @@ class FlowTraffic:
         udp_in: flow -> local UDP port the source reads its data from.
         udp_out: flow -> local UDP port the destination writes the data it receives to.
         queue_cap: packets per relay queue.
+        lag: slots between the destination's slot and the end of its rate window (one round's).
     """
 
     def __init__(
@@ -92,12 +104,13 @@ class FlowTraffic:
         udp_in: dict[int, int] | None = None,
         udp_out: dict[int, int] | None = None,
         queue_cap: int = DEFAULT_QUEUE_CAP,
+        lag: int = 0,
     ) -> None:
         self.index, self.flows, self.packet_rate, self.radio, self.rng = index, flows, packet_rate, radio, rng
         k = len(flows)
         self.room = radio.max_payload - OVERHEAD - FLOW_HEADER
         self.packet_size = self.room if packet_size is None else min(packet_size, self.room)
-        self.window = SlidingRate(max(1, int(round(window * packet_rate))), k)
+        self.window = DeliveredWindow(max(1, int(round(window * packet_rate))), k, lag)
         self.counters = [FlowCounters() for _ in range(k)]
         self.queues: list[deque[FlowPacket]] = [deque() for _ in range(k)]
         self.queue_cap = queue_cap
@@ -107,7 +120,6 @@ class FlowTraffic:
         self._in_flight = [0] * k
         self._results: deque[tuple[int, FlowPacket, bool, bool]] = deque()
         self._lock = threading.Lock()
-        self._received_now = np.zeros(k, dtype=np.int64)
         self._udp_in: dict[int, socket.socket] = {}
         self._udp_out = dict(udp_out or {})
         self._out_sock: socket.socket | None = None
@@ -138,7 +150,8 @@ class FlowTraffic:
             c.received += 1
             c.max_hops = max(c.max_hops, packet.hops)
             c.hops[packet.hops] = c.hops.get(packet.hops, 0) + 1
-            self._received_now[f] += 1
+            if not self.window.add(f, slot_of(packet.sent_t, self.packet_rate)):
+                c.late += 1
             if f in self._udp_out and self._out_sock is not None:
                 try:
                     self._out_sock.sendto(packet.data, ("127.0.0.1", self._udp_out[f]))
@@ -164,21 +177,15 @@ class FlowTraffic:
         if total > 1.0:
             shares = shares / total
         cum = np.cumsum(shares)
-        for u in self.rng.random(slots):
+        first = slot_of(t0, self.packet_rate, floor=True)
+        for i, u in enumerate(self.rng.random(slots)):
             choice = int(np.searchsorted(cum, u, side="right"))
             if choice >= n * k:
                 continue
             j, f = divmod(choice, k)
             if j != self.index:
-                self._send_one(j, f, t1)
-        with self._lock:
-            received = self._received_now.copy()
-            self._received_now[:] = 0
-        if slots:
-            self.window.push(received, slots)
-        elif received.any():  # arrivals between slots count in the next one
-            with self._lock:
-                self._received_now += received
+                self._send_one(j, f, (first + i) / self.packet_rate)
+        self.window.advance(slot_of(t1, self.packet_rate, floor=True))
         self.slots += slots
         return slots
 
@@ -189,7 +196,7 @@ class FlowTraffic:
     def rows(self, t: float, robot: str, labels: list[str], estimate: FloatArray) -> list[list[Any]]:
         """This round's flows.csv rows (FLOW_COLUMNS)."""
         out = []
-        rate = self.rate()
+        rate, counted = self.rate(), self.window.counts()
         for f, c in enumerate(self.counters):
             dest = self.flows[f][1] == self.index
             out.append(
@@ -205,6 +212,7 @@ class FlowTraffic:
                     c.dropped,
                     c.tx_failed,
                     c.max_hops,
+                    int(counted[f]) if dest else 0,
                     round(float(rate[f]), 5) if dest else "nan",
                     round(float(estimate[f]), 5) if dest else "nan",
                 ]
@@ -221,6 +229,7 @@ class FlowTraffic:
                 "dropped": c.dropped,
                 "tx_failed": c.tx_failed,
                 "duplicates": c.duplicates,
+                "late": c.late,
                 "max_hops": c.max_hops,
                 "hops": {str(h): v for h, v in sorted(c.hops.items())},
                 "slots": self.slots,
@@ -236,6 +245,7 @@ class FlowTraffic:
             self._out_sock.close()
 
     def _send_one(self, j: int, f: int, t: float) -> None:
+        """Send one packet of flow ``f`` to ``j`` in the slot starting at mission time ``t``."""
         source, dest = self.flows[f]
         if j == source:
             return  # a share towards the flow's own source carries nothing
@@ -248,7 +258,9 @@ class FlowTraffic:
             packet = FlowPacket(f, seq, 0, float(t), test_pattern(seq, self.packet_size))
         else:
             return  # nothing of this flow to send: the share is wasted
-        hop = FlowPacket(packet.flow, packet.seq, packet.hops + 1, packet.sent_t, packet.data)
+        # the source stamps the slot it sends in (also a retry's: that slot made no new packet)
+        sent_t = float(t) if from_source else packet.sent_t
+        hop = FlowPacket(packet.flow, packet.seq, packet.hops + 1, sent_t, packet.data)
 
         def settled(delivered: bool) -> None:
             with self._lock:

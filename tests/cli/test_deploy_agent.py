@@ -11,8 +11,9 @@ import pytest
 
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
-from commsnav.deploy.agent import Agent, plan_of
+from commsnav.deploy.agent import Agent
 from commsnav.deploy.hardware import EmulatedTeam, open_hardware
+from commsnav.deploy.plans import plan_of
 from commsnav.drivers.base import Geometry
 from commsnav.drivers.clock import MonotonicClock
 from commsnav.drivers.localisation import send_pose
