@@ -2,9 +2,9 @@
 
 :class:`LiveView` redraws a rich table twice a second from
 :meth:`commsnav.deploy.base_station.BaseStation.rows` and the base's own measured rates; with
-a terminal on stdin, a key thread reads single keys (``q`` or ``Q``: stop the team; the key
-press time is what the 0.5 s emergency-stop promise is measured from). Ctrl-C is handled by the
-command (it stops the team too).
+a terminal on stdin (or the terminal ``key_fd`` names), a key thread reads single keys (``q``
+or ``Q``: stop the team; the key press time is what the 0.5 s emergency-stop promise is
+measured from). Ctrl-C is handled by the command (it stops the team too).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 import threading
 from typing import Any
 
-from rich.console import Group
+from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
@@ -26,6 +26,14 @@ from commsnav.cli.common import console
 
 def _num(value: float | None, fmt: str = ".2f") -> str:
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, fmt)
+
+
+def _stdin_fd() -> int:
+    """The file descriptor of stdin, or -1 when it has none (a test runner's replacement)."""
+    try:
+        return sys.stdin.fileno()
+    except (OSError, ValueError, AttributeError):
+        return -1
 
 
 def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
@@ -66,12 +74,17 @@ def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
 class LiveView:
     """Redraws the base station's view while the team runs (see the module docstring)."""
 
-    def __init__(self, labels: list[str], keys: bool = True) -> None:
+    def __init__(
+        self, labels: list[str], keys: bool = True, key_fd: int | None = None, out: Console | None = None
+    ) -> None:
+        """``key_fd``: the terminal to read keys from (default stdin); ``out``: where to draw."""
         self.labels = labels
         self.base: Any = None
         self.agent: Any = None
         self._stop = threading.Event()
-        self._keys = keys and sys.stdin.isatty()
+        self._fd = _stdin_fd() if key_fd is None else key_fd
+        self._keys = keys and self._fd >= 0 and os.isatty(self._fd)
+        self._out = console if out is None else out
         self._threads: list[threading.Thread] = []
 
     def start(self) -> LiveView:
@@ -110,7 +123,7 @@ class LiveView:
         return Group(*parts)
 
     def _draw(self) -> None:
-        with Live(self._render(), console=console, refresh_per_second=4, transient=False) as live:
+        with Live(self._render(), console=self._out, refresh_per_second=4, transient=False) as live:
             while not self._stop.wait(0.5):
                 live.update(self._render())
             live.update(self._render())
@@ -119,7 +132,7 @@ class LiveView:
         import termios
         import tty
 
-        fd = sys.stdin.fileno()
+        fd = self._fd
         try:
             saved = termios.tcgetattr(fd)
         except termios.error:

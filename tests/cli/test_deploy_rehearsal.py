@@ -6,20 +6,28 @@ pseudo-terminals; the base station runs here on the access point's emulated radi
 delivers each frame with the simulated world's probability for the two robots' positions.
 Two rehearsals of a short lab-tee plan (its first waypoints): a clean one with an intruder
 (forged and replayed payloads) and an emergency stop, and a faulty one (20 % frame loss, an
-agent killed and restarted mid-mission, the base silent after a while). The clock runs at
-wall speed, so the 0.5 s stop promise is in real seconds; it is measured from the emulated
-RoboClaws' command history, not by timing the test.
+agent killed and restarted mid-mission, the base silent after a while), and one with 20 %
+frame loss alone, which must complete. The clock runs at wall speed, so the 0.5 s stop promise
+is in real seconds; it is measured from the emulated RoboClaws' command history, not by timing
+the test. The stop is the key ``q`` typed into the base's live view on a pseudo-terminal.
 """
 
 import csv
+import io
 import json
+import math
+import os
+import pty
 import threading
 import time
 
 import numpy as np
 import pytest
+from rich.console import Console
 
+from commsnav.cli.deploy_live import LiveView
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner import plan_mission
 from commsnav.deploy.rehearsal import Rehearsal, RehearsalOptions
 from commsnav.drivers.testbed.xbee import BROADCAST, EmulatedXBee
@@ -59,11 +67,12 @@ def meta(out, rid):
     return json.loads((out / rid / "run.json").read_text())
 
 
-def start(mission, times, formations, out, **opts):
+def start(mission, times, formations, out, view=None, **opts):
     reh = Rehearsal(mission, "lab-tee", out, RehearsalOptions(**opts)).set_plan(times, formations)
     reh.start_hardware()
     reh.spawn_all()
-    thread = threading.Thread(target=reh.run_base, name="base", daemon=True)
+    hooks = () if view is None else (lambda b: setattr(view, "base", b), lambda a: setattr(view, "agent", a))
+    thread = threading.Thread(target=reh.run_base, args=hooks, name="base", daemon=True)
     thread.start()
     return reh, thread
 
@@ -73,7 +82,10 @@ def clean_run(short_plan, tmp_path_factory):
     """No extra loss; an intruder records, replays and forges frames; then the emergency stop."""
     mission, times, formations = short_plan
     out = tmp_path_factory.mktemp("clean")
-    reh, thread = start(mission, times, formations, out, duration=30.0, seed=2)
+    keyboard, terminal = pty.openpty()  # the base's live view reads its keys from this terminal
+    view = LiveView(flow_labels(mission), key_fd=terminal, out=Console(file=io.StringIO(), width=160))
+    reh, thread = start(mission, times, formations, out, view, duration=30.0, seed=2)
+    view.start()
     captured, injected = [], {"forged": 0, "replayed": 0}
     intruder = EmulatedXBee(reh.team.air, 0x0013A2004FFFFFFF, "intruder")
     intruder.deliver = lambda source, payload, broadcast, rssi: captured.append(payload)
@@ -95,13 +107,16 @@ def clean_run(short_plan, tmp_path_factory):
                 injected["forged"] += 1
         assert wait_until(lambda: mission_time(reh) >= 20.0, 30)
         pressed = reh.clock.now()
-        reh.base_ref.request_stop()  # the key press
+        os.write(keyboard, b"q")  # the key press
         thread.join(timeout=30)
         codes = reh.wait(timeout=30)
         stopped = {rid: m.stopped_since(pressed) for rid, m in reh.team.motors.items()}
     finally:
         reh.stop.set()
         thread.join(timeout=10)
+        view.close()
+        os.close(keyboard)
+        os.close(terminal)
         reh.close()
     return mission, out, reh, codes, injected, pressed, stopped
 
@@ -131,21 +146,25 @@ def test_flow_packets_cross_two_hops_and_the_logged_rate_is_the_counted_packets(
     assert flows["received"] > 200 and sum(v for h, v in flows["hops"].items() if int(h) >= 2) > 0
     relay = meta(out, "relay")["deploy"]["flows"][0]
     assert relay["forwarded"] > 0
-    window = round(mission.spec.simulation.window * mission.spec.simulation.packet_rate)
+    sim = mission.spec.simulation
+    window = round(sim.window * sim.packet_rate)
+    per_round = math.ceil(sim.packet_rate / mission.spec.controller.rate_hz)  # the window ends a round back
     table = rows(out / "ap" / "flows.csv")
     log = rows(out / "ap" / "log.csv")
     assert len(table) == len(log)
-    slots = np.array([int(r["slots"]) for r in table])
+    t = np.array([float(r["t"]) for r in table])
     received = np.array([int(r["received"]) for r in table])
-    per_slot = []  # an oracle: every round's new packets spread over its slots, the last `window` slots
-    for i in range(len(table)):
-        new_slots = slots[i] - (slots[i - 1] if i else 0)
-        new = received[i] - (received[i - 1] if i else 0)
-        if new_slots:
-            per_slot.extend([new / new_slots] * int(new_slots))
-        expected = np.sum(per_slot[-window:]) / min(window, len(per_slot)) if per_slot else 0.0
-        assert float(table[i]["rate"]) == pytest.approx(expected, abs=2e-5)
-        assert float(log[i]["rate_scout_ap"]) == float(table[i]["rate"])
+    slot = np.floor(t * sim.packet_rate + 1e-9).astype(int)
+    for i, row in enumerate(table):  # the rate re-computed from the packets counted at the destination
+        end = max(0, slot[i] - per_round)
+        start = max(0, end - window)
+        counted = int(row["counted"])
+        assert float(row["rate"]) == pytest.approx(counted / (end - start) if end > start else 0.0, abs=2e-5)
+        assert float(log[i]["rate_scout_ap"]) == float(row["rate"]) <= 1.0
+        # counted packets left the source in the window's slots: they arrived after the round a
+        # round before the window's start
+        before = np.flatnonzero(slot <= start - per_round)
+        assert counted <= received[i] - (received[before[-1]] if len(before) else 0)
     assert max(float(r["rate"]) for r in table) > 0.3
 
 
@@ -167,8 +186,13 @@ def test_emergency_stop_brings_every_robot_to_zero_within_half_a_second(clean_ru
     assert meta(out, "ap")["status"] == "stopped"
 
 
-def test_no_logged_row_is_lost(clean_run):
-    _, out, *_ = clean_run
+def test_the_q_key_reached_the_base_station(clean_run):
+    _, out, _, _, _, pressed, _ = clean_run
+    base = meta(out, "ap")["deploy"]["base"]
+    assert 0.0 <= base["stop_requested_at_clock"] - pressed <= 0.2  # the key thread's poll is 0.1 s
+
+
+def no_row_lost(out):
     for rid in ("ap", "relay", "scout"):
         m = meta(out, rid)
         n = m["deploy"]["rounds"]
@@ -176,6 +200,38 @@ def test_no_logged_row_is_lost(clean_run):
             assert len(rows(out / rid / name)) == n, (rid, name)
         t = np.array([float(r["t"]) for r in rows(out / rid / "log.csv")])
         assert np.all(np.diff(t) > 0)  # one row per round, none repeated
+
+
+def test_no_logged_row_is_lost(clean_run):
+    no_row_lost(clean_run[1])
+
+
+@pytest.fixture(scope="module")
+def lossy_run(short_plan, tmp_path_factory):
+    """20 % frame loss on top of the world's channel, nothing else."""
+    mission, times, formations = short_plan
+    out = tmp_path_factory.mktemp("lossy")
+    reh, thread = start(mission, times, formations, out, duration=26.0, loss=0.2, seed=4)
+    try:
+        thread.join(timeout=120)
+        codes = reh.wait(timeout=30)
+    finally:
+        reh.stop.set()
+        thread.join(timeout=10)
+        reh.close()
+    return mission, out, reh, codes
+
+
+def test_with_20_percent_frame_loss_the_mission_completes_and_no_row_is_lost(lossy_run):
+    mission, out, reh, codes = lossy_run
+    assert codes == {"relay": 0, "scout": 0}
+    last = len(reh._times) - 1
+    for rid in ("ap", "relay", "scout"):
+        m = meta(out, rid)
+        assert m["status"] == "finished", rid
+        assert m["final_waypoint"] == last, (rid, m["final_waypoint"], last)
+    assert meta(out, "scout")["deploy"]["radio"]["unicast"]["failed"] > 0  # the loss was real
+    no_row_lost(out)
 
 
 @pytest.fixture(scope="module")
