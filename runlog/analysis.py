@@ -86,6 +86,9 @@ def load_runs(directories: list[Path]) -> list[RunSet]:
             s.label = str(s.directory)
         s.mission = _mission_of(s)
         s.warnings += statistics_mismatches(s.trials)
+        if any(t.meta.get("collisions_measured") is False for t in s.trials):
+            s.warnings.append(f"{s.label}: a deployment: collisions are not measured on robots "
+                              "(0 in the tables)")
     return sets
 
 

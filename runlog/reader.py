@@ -316,4 +316,22 @@ def read_run(run_dir: Path) -> list[TrialLog]:
     Raises:
         DataError: see :func:`find_trials` and :func:`read_trial`.
     """
-    return [read_trial(p) for p in find_trials(run_dir)]
+    from commsnav.runlog.deployment import deployment_dirs, read_deployment
+
+    if run_dir.is_dir() and not (run_dir / "run.json").exists() and deployment_dirs(run_dir):
+        return [read_deployment(run_dir)]  # a deployment: one directory per robot, merged
+    trials = find_trials(run_dir)
+    if len(trials) == 1 and _is_robot_log(trials[0]):
+        raise DataError(
+            trials[0], 0,
+            "one robot's log of a deployment: give the deployment's directory (every robot's ROBOT/ in it)",
+        )
+    return [read_trial(p) for p in trials]
+
+
+def _is_robot_log(directory: Path) -> bool:
+    try:
+        meta = read_json(directory / "run.json", "")
+    except DataError:
+        return False
+    return isinstance(meta, dict) and meta.get("mode") == "deploy"
