@@ -292,3 +292,35 @@ def test_a_killed_agent_rejoins_and_resumes_from_its_waypoint(faulty_run):
     with (out / "relay" / "log.csv").open() as fh:
         text = fh.read()
     assert text.endswith("\n") and all(len(line.split(",")) == len(log[0]) for line in text.splitlines())
+
+
+def test_report_reads_the_rehearsal_directory_as_one_team_run(lossy_run, run_cli, tmp_path):
+    from commsnav.core.metrics import flow_statistics
+    from commsnav.core.mission.task import resolve_task
+
+    mission, out, reh, _ = lossy_run
+    res = run_cli("report", out, "-o", tmp_path / "report", "--json")
+    assert res.code == 0, res.err
+    info = json.loads(res.out)
+    assert {p.split("/")[-1] for p in info["figures"]} == {"lab-tee-rate-distance.png", "lab-tee-map.png"}
+    assert "## Summary per system" in (tmp_path / "report" / "report.md").read_text()
+    [run] = info["runs"]
+    row = run["systems"]["hybrid"]
+    assert row["trials"] == row["finished"] == 1 and row["collisions"] == 0
+    assert any("collisions are not measured" in n for n in info["notes"])
+    # an oracle from the base's own log: the flow's statistics over its measured rates
+    base = rows(out / "ap" / "log.csv")
+    stats = flow_statistics(
+        np.array([float(r["t"]) for r in base]), np.array([float(r["rate_scout_ap"]) for r in base]),
+        mission.spec.flows[0].a_min, mission.spec.simulation.window, "scout_ap",
+    )
+    assert row["mean_rate"][0] == pytest.approx(stats.mean_rate, abs=1e-6)
+    assert row["min_rate"][0] == pytest.approx(stats.min_rate, abs=1e-6)
+    # the goal, from the sensing robot's own log against the mission's goal
+    task = resolve_task(mission)
+    scout = np.array([[float(r["x"]), float(r["y"])] for r in rows(out / "scout" / "log.csv")])
+    reached = bool((np.linalg.norm(scout - task.goals[0], axis=1) <= task.tolerance[0]).any())
+    assert row["goal_reached"] == int(reached)
+    # a robot's own directory is refused, with a pointer to the deployment's
+    bad = run_cli("report", out / "relay", "-o", tmp_path / "r2")
+    assert bad.code == 2 and "give the deployment's directory" in bad.err
