@@ -10,29 +10,26 @@ kept). See docs/deploy.md.
 from __future__ import annotations
 
 import os
-import signal
-import threading
 from datetime import datetime
 from pathlib import Path
-from types import FrameType
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, NoReturn
 
 import typer
 
-from commsnav.cli import common, interrupts
+from commsnav.cli import common
 from commsnav.cli.common import console, err_console
-from commsnav.cli.deploy_live import LiveView
+from commsnav.cli.deploy_session import as_robot, finish, rehearse, with_live
 from commsnav.core import safeio
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner.plan import Plan
-from commsnav.deploy.agent import Agent, TrafficOptions
+from commsnav.deploy.agent import TrafficOptions
 from commsnav.deploy.hardware import HardwareOptions, open_hardware, parse_pose
 from commsnav.deploy.plans import plan_of
-from commsnav.deploy.rehearsal import Rehearsal, RehearsalOptions, base_robot
-from commsnav.deploy.runs import RunResult, run_base, run_robot
+from commsnav.deploy.rehearsal import RehearsalOptions, base_robot
+from commsnav.deploy.runs import run_base, run_robot
 from commsnav.drivers.base import Geometry, Wiring
 from commsnav.drivers.clock import Clock, MonotonicClock, ScaledClock
 from commsnav.drivers.keyfile import new_key, read_key
@@ -197,7 +194,7 @@ def deploy(
         plan = read_plan(plan_file, loaded, ignore_digest) if plan_file is not None else _plan(loaded)
         prepare_run_dir(out, overwrite)
         opts = RehearsalOptions(seconds, loss, seed, time_scale, lead, dispatch_timeout, packet_size)
-        _finish(_rehearse(loaded, mission, plan, out, opts), out)
+        finish(rehearse(loaded, mission, plan, out, opts), out)
         return
     if loss != 0.0 or time_scale != 1.0:
         _bad("--loss and --time-scale apply to --dry-run only")
@@ -233,7 +230,7 @@ def deploy(
             console.print(
                 f"base station {robot}: radio {radio} ({hw.radio.protocol_name}); logging to {out}."
             )
-            result = _with_live(
+            result = with_live(
                 loaded,
                 lambda stop, view: run_base(
                     loaded,
@@ -260,7 +257,7 @@ def deploy(
                 f"{hw.pose.name}; {'running its plan' if robot_plan else 'waiting for the base'}; "
                 f"logging to {out}. Ctrl-C stops."
             )
-            result = _as_robot(
+            result = as_robot(
                 lambda stop: run_robot(
                     loaded,
                     robot,
@@ -277,7 +274,7 @@ def deploy(
             )
     finally:
         hw.close()
-    _finish(result, out)
+    finish(result, out)
 
 
 def _traffic(mission: Mission, flow_in: list[str], flow_out: list[str], size: int | None) -> TrafficOptions:
@@ -295,134 +292,6 @@ def _traffic(mission: Mission, flow_in: list[str], flow_out: list[str], size: in
         return out
 
     return TrafficOptions(size, parse(flow_in, "--flow-in"), parse(flow_out, "--flow-out"))
-
-
-def _with_live(mission: Mission, body: Any) -> RunResult:
-    """Run the base with the live table; the first Ctrl-C stops the team, the second interrupts."""
-    view = LiveView(flow_labels(mission)).start()
-    interrupt = threading.Event()
-    presses = 0
-
-    def on_sigint(signum: int, frame: FrameType | None) -> None:
-        nonlocal presses
-        presses += 1
-        if view.base is not None:
-            view.base.request_stop()
-        if presses > 1 or view.base is None:
-            interrupt.set()
-            raise KeyboardInterrupt
-
-    previous = _handle_sigint(on_sigint)
-    try:
-        result: RunResult = body(interrupt, view)
-        return result
-    finally:
-        view.close()
-        _restore_sigint(previous)
-
-
-def _as_robot(body: Any) -> RunResult:
-    """Run a robot; the first Ctrl-C ends the loop after the round in progress, the second at once."""
-    stop = threading.Event()
-    presses = 0
-
-    def on_sigint(signum: int, frame: FrameType | None) -> None:
-        nonlocal presses
-        presses += 1
-        stop.set()
-        if presses > 1:
-            raise KeyboardInterrupt
-
-    previous = _handle_sigint(on_sigint)
-    try:
-        result: RunResult = body(stop)
-        return result
-    finally:
-        _restore_sigint(previous)
-
-
-def _rehearse(mission: Mission, mission_arg: str, plan: Plan, out: Path, opts: RehearsalOptions) -> RunResult:
-    rehearsal = Rehearsal(mission, mission_arg, out, opts).set_plan(
-        plan.times_array(), plan.formations_array()
-    )
-    rehearsal.start_hardware()
-    try:
-        rehearsal.spawn_all()
-        console.print(
-            f"rehearsal: base station {rehearsal.base_id} here, {', '.join(rehearsal.robots)} in their "
-            f"own processes on emulated hardware (extra loss {opts.loss:g}); logging to {out}."
-        )
-        result = _with_live(mission, lambda stop, view: _rehearsal_base(rehearsal, stop, view))
-        codes = rehearsal.wait(timeout=30.0)
-        failed = {r: c for r, c in codes.items() if c not in (0,)}
-        if failed:
-            err_console.print(f"warning: robot processes ended with {failed}; see {out}/ROBOT.out")
-        return result
-    finally:
-        rehearsal.close()
-
-
-def _rehearsal_base(rehearsal: Rehearsal, stop: threading.Event, view: LiveView) -> RunResult:
-    rehearsal.stop = stop
-    return rehearsal.run_base(lambda b: setattr(view, "base", b), lambda a: setattr(view, "agent", a))
-
-
-def _finish(result: RunResult, out: Path) -> None:
-    agent = result.agent
-    if agent is not None:
-        _summary(agent, result.status, out)
-    if result.base is not None:
-        times = result.base.summary()["dispatch_s"]
-        console.print(
-            "plan dispatch: "
-            + ", ".join(f"{r} {v:.2f} s" if v is not None else f"{r} -" for r, v in times.items()),
-            highlight=False,
-        )
-    if result.status == "interrupted":
-        err_console.print(f"interrupted: motors stopped, log kept in {out}")
-        raise typer.Exit(interrupts.exit_code())
-    if result.status == "failed":
-        raise typer.Exit(common.EXIT_BAD_INPUT)
-
-
-def _summary(agent: Agent, status: str, out: Path) -> None:
-    s = agent.stats
-    heard = ", ".join(
-        f"{agent.ids[j]} {agent.radio.heard_ratio(j):.0%}" for j in range(len(agent.ids)) if j != agent.index
-    )
-    console.print(
-        f"{agent.robot}: {status} at t = {agent.last_t:.1f} s, {s.rounds} rounds "
-        f"({s.late} late, {s.held} held), waypoint {agent.waypoint}, {s.distance:.2f} m driven; "
-        f"heard {heard or 'nobody'}; log in {out}",
-        highlight=False,
-    )
-    counters = agent.radio.counters()
-    if counters.get("impostors", 0):
-        err_console.print(
-            f"warning: {counters['impostors']} frames from another radio using the id {agent.robot}"
-        )
-    if counters.get("bad_tag", 0) or counters.get("replayed", 0):
-        err_console.print(
-            f"warning: dropped {counters['bad_tag']} payloads with a wrong tag (forged, corrupted "
-            f"or another mission's) and {counters['replayed']} replayed ones"
-        )
-
-
-def _handle_sigint(handler: Any) -> Any:
-    """Install ``handler`` for SIGINT and SIGTERM alike (counted for the exit code, 130 or 143)."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def counted(signum: int, frame: FrameType | None) -> None:
-        interrupts.record(signum)
-        handler(signum, frame)
-
-    return {s: signal.signal(s, counted) for s in interrupts.SIGNALS}
-
-
-def _restore_sigint(previous: Any) -> None:
-    for s, h in (previous or {}).items():
-        signal.signal(s, h)
 
 
 def _plan(loaded: Mission) -> Plan:
