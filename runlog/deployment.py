@@ -96,7 +96,8 @@ def read_deployment(run_dir: Path) -> TrialLog:
     rates = np.full((ticks, k), np.nan)
     dest = [str(f.get("destination")) for f in first["flows"]]
     if not set(dest) <= set(ids):
-        raise DataError(dirs[next(iter(dirs))] / "run.json", 0, f"a flow's destination is not a robot: {dest}")
+        where = dirs[next(iter(dirs))] / "run.json"
+        raise DataError(where, 0, f"a flow's destination is not one of the robots: {dest}")
     for i, rid in enumerate(ids):
         log = logs[rid]
         row = np.clip(np.searchsorted(log["t"], t, side="right") - 1, 0, len(log["t"]) - 1)
