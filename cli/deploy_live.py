@@ -127,6 +127,8 @@ class LiveView:
             while not self._stop.wait(0.5):
                 live.update(self._render())
             live.update(self._render())
+        if not self._out.is_terminal:  # a terminal's Live ends its last line itself, a file's does not
+            self._out.line()
 
     def _read_keys(self) -> None:
         import termios
