@@ -7,6 +7,7 @@ tolerance, the bin edges (a sample on the last edge is kept), the minimum count 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -122,7 +123,9 @@ def test_mean_and_band_minimum_count_per_bin():
 
 
 def test_mean_and_band_of_a_single_row_and_an_empty_column():
-    mean, sd, count = mean_and_band(np.array([2.0, np.nan]), min_count=0)  # 0 acts as 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an empty column is no 0/0 warning on the report's stderr
+        mean, sd, count = mean_and_band(np.array([2.0, np.nan]), min_count=0)  # 0 acts as 1
     assert mean[0] == 2.0 and sd[0] == 0.0 and math.isnan(mean[1]) and count.tolist() == [1.0, 0.0]
 
 
@@ -144,6 +147,9 @@ def test_patrol_visits_in_order_and_cyclically():
     assert patrol_visits(xy, points, np.array([0.5, 0.3])) == [(2, 0)]
     assert patrol_visits(xy, points, np.array([0.2, 0.5])) == [(2, 0), (4, 1), (6, 0)]
     assert patrol_visits(xy, np.zeros((0, 2)), 1.0) == []
+    triangle = np.array([[0.0, 0.0], [4.0, 0.0], [2.0, 3.0]])
+    lap = np.array([[0.0, 0.0], [4.0, 0.0], [2.0, 3.0], [0.0, 0.0], [2.0, 3.0], [4.0, 0.0]])
+    assert patrol_visits(lap, triangle, 0.1) == [(0, 0), (1, 1), (2, 2), (3, 0), (5, 1)]
 
 
 def test_run_outcome_aggregates_over_flows():
