@@ -51,8 +51,9 @@ PACKAGES = ("cli", "core", "deploy", "drivers", "maps", "missions", "runlog")
 # first failure).
 TARGETS: dict[str, list[str]] = {
     "core/sim/world.py": ["tests/core/sim/test_world_settle.py"],
-    "core/sim/network.py": ["tests/core/sim/test_network.py"],
-    "core/metrics.py": ["tests/core/test_metrics.py"],
+    "core/sim/network.py": ["tests/core/sim/test_network.py", "tests/core/sim/test_network_failures.py"],
+    "core/sim/medium.py": ["tests/core/sim/test_network_failures.py", "tests/core/sim/test_medium.py"],
+    "core/metrics.py": ["tests/core/test_metrics.py", "tests/runlog/test_report_binning.py"],
     "core/routing/spec.py": ["tests/core/test_routing.py", "tests/core/test_routing_checks.py"],
     "core/routing/solver.py": ["tests/core/test_routing.py"],
     "core/routing/oracle.py": ["tests/core/test_routing.py"],
