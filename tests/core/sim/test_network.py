@@ -186,3 +186,46 @@ def test_sliding_rate_of_a_network_tracks_the_link_rate():
         rates.append(sr.rate()[0])
     assert np.mean(rates[100:]) == pytest.approx(0.6, abs=0.01)
     assert 0.4 < min(rates[100:]) and max(rates[100:]) < 0.8
+
+
+def test_a_packet_received_in_a_slot_is_forwarded_from_the_next_slot_on():
+    nw = net(3, [(0, 2)])
+    p = np.ones((3, 3)) - np.eye(3)
+    alpha = link_alpha(3, 1, {(0, 1, 0): 1.0, (1, 2, 0): 1.0})
+    assert nw.advance(alpha, p, np.ones(3, bool), 1).tolist() == [0]  # the relay held nothing
+    assert nw.queues[1, 0] == 1 and nw.queue_lengths.tolist() == [0, 1, 0]
+    assert nw.advance(alpha, p, np.ones(3, bool), 1).tolist() == [1]
+
+
+def test_a_share_to_itself_sends_nothing():
+    nw = net(2, [(0, 1)])
+    p = np.array([[1.0, 1.0], [1.0, 0.0]])  # even a "perfect" self-link
+    assert run(nw, link_alpha(2, 1, {(0, 0, 0): 1.0}), p, slots=300)[0] == 0
+    assert nw.generated[0] == 0 and nw.dropped.sum() == 0
+
+
+def test_each_bad_argument_alone_is_rejected():
+    nw = net(2, [(0, 1)])
+    p = np.array([[0.0, 1.0], [1.0, 0.0]])
+    alpha = link_alpha(2, 1, {(0, 1, 0): 1.0})
+    ok = np.ones(2, bool)
+    for args in ((alpha, np.ones((3, 3)), ok, 1), (alpha, p, np.ones(3, bool), 1), (alpha, p, ok, -1)):
+        with pytest.raises(ValueError):
+            nw.advance(*args)
+    bad = ((2, [(0, 1)], 0), (2, [], 5), (0, [(0, 1)], 5), (2, [(0, 2)], 5), (2, [(-1, 1)], 5))
+    for n, flows, cap in bad:
+        with pytest.raises(ValueError):
+            PacketNetwork(n, flows, cap, np.random.default_rng(0))
+    for w, k in ((0, 1), (10, 0)):
+        with pytest.raises(ValueError):
+            SlidingRate(w, k)
+    assert slots_between(1.0, 0.5, 50.0) == 0  # a reversed interval has no slots
+
+
+def test_sliding_rate_counts_single_slots_and_ignores_empty_pushes():
+    sr = SlidingRate(4, 1)
+    sr.push(np.array([1]), 1)
+    sr.push(np.array([0]), 0)
+    assert sr.filled == 1 and sr.rate().tolist() == [1.0]
+    sr.push(np.array([0]), 1)
+    assert sr.filled == 2 and sr.rate().tolist() == [0.5]
