@@ -1,0 +1,33 @@
+"""RoutingSpec rejects a bad problem with a message that says why (mutation survivors, issue 17)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from commsnav.core.routing.spec import Flow, RoutingOutcome, RoutingSpec
+
+
+@pytest.mark.parametrize(("n", "flows", "confidence", "words"), [
+    (1, (Flow(0, 1, 0.5),), 0.9, "at least 2 nodes and 1 flow"),
+    (3, (), 0.9, "at least 2 nodes and 1 flow"),
+    (3, (Flow(-1, 2, 0.5),), 0.9, "outside 0..2"),
+    (3, (Flow(0, 3, 0.5),), 0.9, "outside 0..2"),
+    (3, (Flow(3, 0, 0.5),), 0.9, "outside 0..2"),
+    (3, (Flow(0, -1, 0.5),), 0.9, "outside 0..2"),
+    (3, (Flow(1, 1, 0.5),), 0.9, "same source and destination"),
+    (3, (Flow(0, 2, math.nan),), 0.9, "non-finite a_min"),
+    (3, (Flow(0, 2, 0.5),), 0.5, "confidence"),
+    (3, (Flow(0, 2, 0.5),), 1.0, "confidence"),
+])
+def test_a_bad_problem_is_rejected_with_its_reason(n, flows, confidence, words):
+    with pytest.raises(ValueError, match=words.replace(".", r"\.")):
+        RoutingSpec(n, flows, confidence)
+
+
+def test_a_good_problem_is_accepted_and_its_z_is_the_normal_quantile():
+    spec = RoutingSpec(2, (Flow(0, 1, 0.5), Flow(1, 0, 0.2)), 0.975)
+    assert spec.z == pytest.approx(1.959964, abs=1e-6)
+    solved = {RoutingOutcome.OPTIMAL, RoutingOutcome.INACCURATE}
+    assert {o for o in RoutingOutcome if o.solved} == solved
