@@ -56,7 +56,7 @@ TARGETS: dict[str, list[str]] = {
     "core/metrics.py": ["tests/core/test_metrics.py", "tests/runlog/test_report_binning.py"],
     "core/routing/spec.py": ["tests/core/test_routing_spec.py", "tests/core/test_routing.py",
                              "tests/core/test_routing_checks.py"],
-    "core/routing/solver.py": ["tests/core/test_routing.py"],
+    "core/routing/solver.py": ["tests/core/test_routing_spec.py", "tests/core/test_routing.py"],
     "core/routing/oracle.py": ["tests/core/test_routing.py"],
     "core/routing/checks.py": ["tests/core/test_routing_checks.py"],
     "core/control/controller.py": ["tests/core/control/test_controller.py"],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from commsnav.core.routing.spec import Flow, RoutingOutcome, RoutingSpec
@@ -31,3 +32,16 @@ def test_a_good_problem_is_accepted_and_its_z_is_the_normal_quantile():
     assert spec.z == pytest.approx(1.959964, abs=1e-6)
     solved = {RoutingOutcome.OPTIMAL, RoutingOutcome.INACCURATE}
     assert {o for o in RoutingOutcome if o.solved} == solved
+
+
+def test_a_solvers_counters_start_at_zero_and_count_its_solves():
+    from commsnav.core.routing import RoutingSolver
+
+    spec = RoutingSpec(2, (Flow(0, 1, 0.3),), 0.9)
+    solver = RoutingSolver(spec)
+    assert vars(solver.stats) == dict.fromkeys(vars(solver.stats), 0)
+    mean = np.array([[0.0, 0.9], [0.9, 0.0]])
+    var = np.full((2, 2), 0.001)
+    solver.solve(mean, var)
+    solver.solve(mean, var)
+    assert solver.stats.solves == 2 and solver.stats.failures == 0
