@@ -58,7 +58,8 @@ TARGETS: dict[str, list[str]] = {
                              "tests/core/test_routing_checks.py"],
     "core/routing/solver.py": ["tests/core/test_routing_spec.py", "tests/core/test_routing.py"],
     "core/routing/oracle.py": ["tests/core/test_routing.py"],
-    "core/routing/checks.py": ["tests/core/test_routing_checks.py"],
+    "core/routing/checks.py": ["tests/core/test_routing_certificates.py",
+                               "tests/core/test_routing_checks.py"],
     "core/control/controller.py": ["tests/core/control/test_controller.py"],
 }
 
