@@ -180,7 +180,7 @@ def run_module(module: str, tests: list[str], copy: Path, shim: Path, out: Path,
     (out / f"{stem}.survivors.txt").write_text("\n".join(diffs))
     score = 100.0 * killed / max(1, mutants - incompetent)
     row: dict[str, object] = {
-        "module": module, "sample": ("retest " if retest else "") + ("all" if keep is None else str(keep)),
+        "module": module, "sample": "retest" if retest else ("all" if keep is None else str(keep)),
         "mutants": mutants, "killed": killed,
         "survived": survived, "incompetent": incompetent, "score": round(score, 1),
         "seconds": round(time.monotonic() - start), "tests": " ".join(tests),
