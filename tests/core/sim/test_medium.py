@@ -203,3 +203,23 @@ def test_a_control_frame_holds_the_air_in_proportion_to_its_bytes(payload):
     assert 20_000 - got == pytest.approx(air * contended, rel=0.1)
     assert c.deferred[0] == pytest.approx(air * contended, rel=0.1)
     assert air == pytest.approx((23 + payload) * 8 / 250_000 / SLOT)
+
+
+def test_three_senders_in_carrier_sense_range_each_get_a_third_of_the_slots():
+    x = [[0, 0], [2, 0], [0, 1], [2, 1], [0, 2], [2, 2]]  # 0 -> 1, 2 -> 3, 4 -> 5: senders 1-2 m apart
+    m = medium(x, [(0, 1), (2, 3), (4, 5)], config(cs_dbm=dbm_at(3.0)))
+    rate = run(m, shares(6, 3, {(0, 1, 0): 1.0, (2, 3, 1): 1.0, (4, 5, 2): 1.0}), slots=9000)
+    np.testing.assert_allclose(rate, [1 / 3] * 3, atol=0.025)
+    c = m.counters()
+    assert c.collisions.sum() == 0 and c.deferred[[0, 2, 4]].sum() == pytest.approx(2 * 9000, rel=0.02)
+
+
+def test_a_lost_unicast_is_a_collision_at_its_receiver_only_and_a_data_slot_at_its_sender():
+    cs = dbm_at(8.0)
+    hidden = medium([[0, 0], [6, 0], [13, 0]], [(0, 1), (2, 1)], config(cs))  # 0 and 2 hidden from each other
+    run(hidden, shares(3, 2, {(0, 1, 0): 0.5, (2, 1, 1): 0.5}), slots=6000)
+    c = hidden.counters()
+    assert c.collisions[1] > 0.2 * 6000 and c.collisions[0] == c.collisions[2] == 0
+    lone = medium([[0, 0], [5, 0]], [(0, 1)], config(cs))
+    run(lone, shares(2, 1, {(0, 1, 0): 1.0}), slots=600)
+    assert lone.counters().data_slots.tolist() == [600, 0]  # one data slot per packet sent
