@@ -45,3 +45,14 @@ def test_a_solvers_counters_start_at_zero_and_count_its_solves():
     solver.solve(mean, var)
     solver.solve(mean, var)
     assert solver.stats.solves == 2 and solver.stats.failures == 0
+
+
+def test_a_routing_result_is_frozen():
+    from dataclasses import FrozenInstanceError
+
+    from commsnav.core.routing.spec import failed_result
+
+    result = failed_result(RoutingSpec(2, (Flow(0, 1, 0.3),), 0.9), RoutingOutcome.SOLVER_ERROR)
+    assert not result.feasible and np.isnan(result.slack) and not result.alpha.any()
+    with pytest.raises(FrozenInstanceError):
+        result.slack = 1.0  # type: ignore[misc]
