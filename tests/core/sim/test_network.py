@@ -209,7 +209,8 @@ def test_each_bad_argument_alone_is_rejected():
     p = np.array([[0.0, 1.0], [1.0, 0.0]])
     alpha = link_alpha(2, 1, {(0, 1, 0): 1.0})
     ok = np.ones(2, bool)
-    for args in ((alpha, np.ones((3, 3)), ok, 1), (alpha, p, np.ones(3, bool), 1), (alpha, p, ok, -1)):
+    for args in ((alpha, np.ones((3, 3)), ok, 1), (alpha, p, np.ones(3, bool), 1), (alpha, p, ok, -1),
+                 (np.zeros((1, 2, 2)), p, ok, 1)):  # as many shares as (2, 2, 1), the wrong shape
         with pytest.raises(ValueError):
             nw.advance(*args)
     bad = ((2, [(0, 1)], 0), (2, [], 5), (0, [(0, 1)], 5), (2, [(0, 2)], 5), (2, [(-1, 1)], 5))
@@ -219,6 +220,8 @@ def test_each_bad_argument_alone_is_rejected():
     for w, k in ((0, 1), (10, 0)):
         with pytest.raises(ValueError):
             SlidingRate(w, k)
+    with pytest.raises(ValueError):
+        SlidingRate(10, 2).push(np.array([1]), 5)  # a count per flow, not one for all
     assert slots_between(1.0, 0.5, 50.0) == 0  # a reversed interval has no slots
 
 
@@ -229,3 +232,16 @@ def test_sliding_rate_counts_single_slots_and_ignores_empty_pushes():
     assert sr.filled == 1 and sr.rate().tolist() == [1.0]
     sr.push(np.array([0]), 1)
     assert sr.filled == 2 and sr.rate().tolist() == [0.5]
+
+
+def test_a_relay_queue_holds_exactly_its_capacity():
+    nw = net(3, [(0, 2)], cap=3)
+    p = np.ones((3, 3)) - np.eye(3)
+    run(nw, link_alpha(3, 1, {(0, 1, 0): 0.9, (1, 2, 0): 0.1}), p, slots=600)
+    assert nw.queues[1, 0] == 3 and nw.dropped[1, 0] > 100
+
+
+def test_a_window_of_one_slot_is_the_last_slots_rate():
+    sr = SlidingRate(1, 1)
+    sr.push(np.array([2]), 2)
+    assert sr.rate().tolist() == [1.0] and sr.filled == 1
