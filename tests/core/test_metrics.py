@@ -100,6 +100,11 @@ def test_binned_average_edges_a_sample_on_the_last_edge_is_kept():
     assert weight.tolist() == [2.0, 3.0]
 
 
+def test_binned_average_last_edge_of_three_bins():
+    mean, weight = binned_average(np.array([0.5, 3.0]), np.array([1.0, 4.0]), np.array([0.0, 1.0, 2.0, 3.0]))
+    assert weight.tolist() == [1.0, 0.0, 1.0] and mean[2] == 4.0
+
+
 def test_binned_average_weights_nan_values_and_empty_bins():
     x = np.array([0.2, 0.4, 0.6, 2.5])
     y = np.array([1.0, np.nan, 4.0, 5.0])
@@ -147,6 +152,9 @@ def test_patrol_visits_in_order_and_cyclically():
     assert patrol_visits(xy, points, np.array([0.5, 0.3])) == [(2, 0)]
     assert patrol_visits(xy, points, np.array([0.2, 0.5])) == [(2, 0), (4, 1), (6, 0)]
     assert patrol_visits(xy, np.zeros((0, 2)), 1.0) == []
+    # one sample is one visit, even within the tolerance of the next point too
+    close = np.array([[0.0, 0.0], [0.2, 0.0]])
+    assert patrol_visits(np.array([[0.1, 0.0], [0.1, 0.0]]), close, 0.5) == [(0, 0), (1, 1)]
     triangle = np.array([[0.0, 0.0], [4.0, 0.0], [2.0, 3.0]])
     lap = np.array([[0.0, 0.0], [4.0, 0.0], [2.0, 3.0], [0.0, 0.0], [2.0, 3.0], [4.0, 0.0]])
     assert patrol_visits(lap, triangle, 0.1) == [(0, 0), (1, 1), (2, 2), (3, 0), (5, 1)]
