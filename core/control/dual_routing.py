@@ -1,27 +1,18 @@
 """Distributed dual-gradient routing, one robot at a time (paper eq. 10-12).
 
-Problem (10) on a static formation with mean rates R: maximise ``sum U(a_i^k) + sum V(alpha)``
-s.t. ``a_i^k(alpha) >= a_i^k >= a_min_i^k`` (i not the destination of k) and
-``sum_{j,k} alpha_ij^k <= 1``, with the margin of eq. 1 ``a_i^k(alpha) = sum_j alpha_ij^k R_ij -
-sum_j alpha_ji^k R_ji``. Dualising the margin with ``lambda_i^k >= 0`` splits the Lagrangian
-per robot (11); each robot solves (12) in closed form and takes a projected dual step.
+The objective of problem (10) -- ``U`` on each flow's source margin, relays constrained to a
+non-negative margin, ``V(alpha) = -c alpha^2`` -- and its closed-form pieces are in
+:mod:`.routing_objective`. Dualising the margin with ``lambda_i^k >= 0`` splits the Lagrangian
+per robot (11); each robot solves (12) in closed form and takes a projected dual step. ``V`` is
+strictly concave, so the row is the projection of ``R_ij (lambda_i^k - lambda_j^k) / (2c)``
+onto the capped simplex (closed form by sorting), Lipschitz in lambda, which makes the dual
+smooth between active-set changes.
 
-* ``V(alpha) = -c alpha^2``: strictly concave, so the row is the projection of
-  ``R_ij (lambda_i^k - lambda_j^k) / (2c)`` onto the capped simplex (closed form by sorting),
-  Lipschitz in lambda, which makes the dual smooth between active-set changes.
-* ``U(a) = w log(a - a_min + e_u)``, a log utility of the margin above the requirement
-  (``margin_utility=False``: ``w log(a + e_u)``, the field notes' ``log a`` at ``e_u = 0``).
-  Its slope ``w / e_u`` at ``a_min`` keeps margin above the requirement wherever the network
-  allows -- the room the communication obstacle (eq. 7) sees. ``U'(a) = lambda`` gives
-  ``a = shift + w / lambda`` clipped to ``[a_min, 1]`` (a margin never exceeds the out-rate).
-* ``w = 1, c = 0.5, e_u = 0.1``: only ``w / c`` shapes the optimum; at 2 loaded robots use
-  their whole airtime. ``e_u`` bounds the duals of tight formations (``lambda <= w / e_u`` at
-  the requirement); their slow dual mode has curvature ``~ w / lambda^2`` and ``e_u = 0.05``
-  doubled the worst settling time.
 * Step ``lambda <- clip(lambda - eps (a(alpha) - a_target) + m (lambda - lambda_prev), 0,
   lam_max)``, per robot and flow, three rules (``DualParams.step``):
   ``"constant"``, the paper's fixed eps (its stable value shrinks like 1/R^2, field notes);
-  ``"bound"``, ``eps = gamma / D`` with ``D = sum_j (R_ij^2 + R_ji^2) / (2c) + (1 - shift)^2 / w``.
+  ``"bound"``, ``eps = gamma / D`` with ``D = sum_j (R_ij^2 + R_ji^2) / (2c) + (1 - shift)^2 / w``
+  (no second term where the utility weight is 0: a relay's target is then constant).
   The dual Hessian is ``sum_i A_i J_i A_i^T / (2c) + diag(-a_target')`` with ``J_i`` the
   (contracting) Jacobian of robot i's projection: at most a weighted graph Laplacian plus a
   diagonal, so ``H <= 2 D`` and ``gamma < 1`` is stable on any formation, but it is
@@ -49,76 +40,20 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
 
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.control.messages import NeighbourMessage, RoutingFields
-from commsnav.core.routing import Flow
+from commsnav.core.control.routing_objective import DualParams as DualParams
+from commsnav.core.control.routing_objective import LocalFlows as LocalFlows
+from commsnav.core.control.routing_objective import hessian_diagonal, margins_from_rows, preconditioner
+from commsnav.core.control.routing_objective import local_flows as local_flows
+from commsnav.core.control.routing_objective import margin_target as margin_target
 
 MatricesFn = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
 
 NEVER_HEARD = 1_000_000
-
-
-@dataclass(frozen=True)
-class LocalFlows:
-    """What one robot knows about the K flows.
-
-    Attributes:
-        a_min: This robot's required margin per flow (K,): ``a_min`` at the source, else 0.
-        destination: Destination index of each flow (K,).
-    """
-
-    a_min: FloatArray
-    destination: IntArray
-
-
-def local_flows(flows: Sequence[Flow], index: int) -> LocalFlows:
-    """Return robot ``index``'s view of ``flows``."""
-    a_min = np.array([f.a_min if f.source == index else 0.0 for f in flows], dtype=np.float64)
-    dest = np.array([f.destination for f in flows], dtype=np.int64)
-    return LocalFlows(a_min=a_min, destination=dest)
-
-
-@dataclass(frozen=True)
-class DualParams:
-    """Tuning of the distributed routing (the module docstring gives the reasons).
-
-    Attributes:
-        c: Weight of ``V(alpha) = -c alpha^2``.
-        w: Weight of the log utility ``U``.
-        e_u: Offset of the log utility (slope ``w / e_u`` at the requirement).
-        margin_utility: ``U = w log(a - a_min + e_u)`` if True, else ``w log(a + e_u)``.
-        step: ``"constant"`` (``eps``), ``"bound"`` (``gamma / D``), ``"jacobi"`` (``gamma / H_ii``).
-        eps: Constant step size.
-        gamma: Fraction of the scaled step.
-        momentum: Heavy-ball coefficient in [0, 1).
-        floor: The Jacobi diagonal is clipped to ``[floor * D, D]``.
-        shrink: The Jacobi diagonal falls by at most this factor per round (grows at once).
-        damp: Raise the Jacobi diagonal by ``1 / shrink`` when the gradient changed sign.
-        restart: Drop the momentum of a dual whose gradient turned against its last move.
-        lam_max: Upper bound of the duals.
-        max_stale: Rounds a neighbour's last message is still used after it went silent.
-        link_min: Links with a rate at or below this are ignored.
-    """
-
-    c: float = 0.5
-    w: float = 1.0
-    e_u: float = 0.1
-    margin_utility: bool = True
-    step: Literal["constant", "bound", "jacobi"] = "jacobi"
-    eps: float = 0.1
-    gamma: float = 0.5
-    momentum: float = 0.0
-    floor: float = 0.05
-    shrink: float = 0.5
-    damp: bool = True
-    restart: bool = False
-    lam_max: float = 1.0e3
-    max_stale: int = 3
-    link_min: float = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -214,53 +149,10 @@ def project_capped_simplex(y: FloatArray) -> FloatArray:
     return np.maximum(y - float(css[rho]) / (rho + 1), 0.0)
 
 
-def _shift(flows: LocalFlows, params: DualParams) -> FloatArray:
-    """``U(a) = w log(a - shift)``."""
-    base = flows.a_min if params.margin_utility else np.zeros_like(flows.a_min)
-    return np.asarray(base - params.e_u, dtype=np.float64)
-
-
-def margin_target(lam: FloatArray, flows: LocalFlows, params: DualParams) -> FloatArray:
-    """Maximiser of ``U(a) - lambda a`` over ``a_min <= a <= 1`` (closed form)."""
-    upper = np.maximum(1.0, flows.a_min)
+def _scaled(gamma: float, curvature: FloatArray) -> FloatArray:
+    """``gamma / curvature``, 0 where the curvature is 0 (a dual with no links and no utility)."""
     with np.errstate(divide="ignore"):
-        a = _shift(flows, params) + params.w / lam
-    return np.clip(np.where(lam > 0.0, a, upper), flows.a_min, upper)
-
-
-def margins_from_rows(alpha_out: FloatArray, alpha_in: FloatArray, rates_out: FloatArray,
-                      rates_in: FloatArray, own_index: int, flows: LocalFlows) -> FloatArray:
-    """Eq. 1 at one robot from its row, the in-rows (N, K) and rates (N,); (K,)."""
-    inn = np.where(flows.destination == own_index, 0.0, rates_in @ alpha_in)
-    return np.asarray(rates_out @ alpha_out - inn, dtype=np.float64)
-
-
-def preconditioner(rates_out: FloatArray, rates_in: FloatArray, flows: LocalFlows,
-                   params: DualParams) -> FloatArray:
-    """Upper bound ``D_i^k`` of the diagonal of the dual Hessian (module docstring)."""
-    links = float(np.sum(rates_out**2) + np.sum(rates_in**2)) / (2.0 * params.c)
-    return np.asarray(links + (np.maximum(1.0, flows.a_min) - _shift(flows, params)) ** 2
-                      / params.w)
-
-
-def hessian_diagonal(alpha: FloatArray, nb_in_curv: FloatArray, rates_out: FloatArray,
-                     rates_in: FloatArray, lam: FloatArray, flows: LocalFlows,
-                     params: DualParams, own_index: int) -> FloatArray:
-    """Diagonal of the dual Hessian at this robot from local data only, (K,).
-
-    Own row (capped-simplex projection, active set S, cap binding or not), the neighbours'
-    rows towards this robot (their projection slopes) and ``w / lambda^2`` of the target.
-    """
-    active = alpha > 0.0
-    r_act = np.where(active, rates_out[:, None], 0.0)
-    h_out = np.sum(r_act**2, axis=0)
-    if active.any() and alpha.sum() > 1.0 - 1.0e-9:
-        h_out = h_out - np.sum(r_act, axis=0) ** 2 / int(active.sum())
-    h_in = np.where(flows.destination == own_index, 0.0, (rates_in**2) @ nb_in_curv)
-    target = margin_target(lam, flows, params)
-    free = (lam > 0.0) & (target > flows.a_min) & (target < np.maximum(1.0, flows.a_min))
-    h_u = np.where(free, params.w / np.maximum(lam, 1e-150) ** 2, 0.0)
-    return np.asarray((h_out + h_in) / (2.0 * params.c) + h_u, dtype=np.float64)
+        return np.asarray(np.where(curvature > 0.0, gamma / curvature, 0.0), dtype=np.float64)
 
 
 def dual_step(
@@ -297,7 +189,7 @@ def dual_step(
     if params.step == "constant":
         eps = np.full_like(st.lam, params.eps)
     elif params.step == "bound":
-        eps = params.gamma / preconditioner(r_out, r_in, flows, params)
+        eps = _scaled(params.gamma, preconditioner(r_out, r_in, flows, params))
     else:
         bound = preconditioner(r_out, r_in, flows, params)
         diag = hessian_diagonal(st.alpha, st.nb_in_curv, r_out, r_in, st.lam, flows, params,
@@ -306,7 +198,7 @@ def dual_step(
         factor = np.where(flipped & params.damp, 1.0 / params.shrink, params.shrink)
         held = np.where(finite, factor * np.where(finite, st.curv, 0.0), np.inf)
         curv = np.clip(np.maximum(diag, held), params.floor * bound, bound)
-        eps = params.gamma / curv
+        eps = _scaled(params.gamma, curv)
     beta = np.where(flipped & params.restart, 0.0, params.momentum)
     lam = np.clip(st.lam - eps * grad + beta * step_prev, 0.0, params.lam_max)
     lam = np.where(flows.destination == own_index, 0.0, lam)
