@@ -8,6 +8,7 @@ both; the mission is the one place its defaults come from.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Protocol
 
 from commsnav.core.arrays import FloatArray
@@ -60,6 +61,18 @@ class WaypointSchedule:
         return WaypointSchedule(self.times[-1:] * 0.0, self.formations[-1:], self.alphas[-1:])
 
 
+def obstacle_z(mission: Mission) -> tuple[float, ...]:
+    """Per flow, the z of the robust communication obstacle; empty for the mean (eq. 7)."""
+    ctl = mission.spec.controller
+    if ctl.obstacle_margin == "mean":
+        return ()
+    if ctl.obstacle_z is not None:
+        z = float(ctl.obstacle_z)
+    else:  # the planner's z (eq. 5): the strictest flow confidence, as routing_spec takes it
+        z = NormalDist().inv_cdf(routing_spec(mission).confidence)
+    return tuple(z for _ in mission.spec.flows)
+
+
 def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[ControllerConfig]:
     """Every robot's controller configuration from the mission and its waypoints."""
     spec = routing_spec(mission)
@@ -72,6 +85,7 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
     def wall_fn(x: FloatArray) -> tuple[float, FloatArray]:
         return nearest_wall(walls, x)
 
+    dual = DualParams(c=ctl.alpha_penalty, e_u=ctl.utility_offset, relay_w=ctl.relay_utility)
     configs = []
     for i, robot in enumerate(mission.spec.robots):
         nav = NavParams(
@@ -80,6 +94,7 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
             clearance=robot.radius + planner.clearance,
             separation=planner.safe_distance,
             v_max=robot.max_speed,
+            obstacle_z=obstacle_z(mission),
         )
         configs.append(
             ControllerConfig(
@@ -91,7 +106,7 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
                 delta=ctl.delta,
                 static=robot.is_static,
                 nav=nav,
-                dual=DualParams(),
+                dual=dual,
                 rates=rates,
                 walls=wall_fn,
             )

@@ -120,9 +120,11 @@ def step(
     if config.static:
         command = np.zeros(2)
     else:
+        variances = (config.rates.variances_and_gradients(pose, others)
+                     if config.nav.obstacle_z else None)
         comm = CommTerm(
             routing.alpha[fresh], routing.nb_alpha_in[fresh], config.flows, config.index,
-            EvaluatedRates(r_out, r_in, g_out, g_in),
+            EvaluatedRates(r_out, r_in, g_out, g_in, variances), config.nav.obstacle_z,
         )
         goal = config.waypoints[curator.index]
         command = velocity(pose, goal, others, config.nav, (config.walls,), comm)

@@ -62,6 +62,8 @@ class CommTerm:
         flows: This robot's flow roles.
         own_index: This robot's index (to know where it is a destination).
         rates: Rate model.
+        z: Standard deviations per flow (K,) below the mean margin for the robust obstacle;
+            empty: the paper's mean margin.
     """
 
     alpha_out: FloatArray
@@ -69,6 +71,7 @@ class CommTerm:
     flows: LocalFlows
     own_index: int
     rates: RateModel
+    z: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,8 @@ class NavParams:
         separation_scale: Squashing scale of robot-robot terms [m].
         slow_radius: Distance to the goal inside which the speed falls linearly [m].
         escape: Fraction of ``v_max`` used to get back into free space.
+        obstacle_z: Per flow, standard deviations below the mean margin in the communication
+            obstacle (``controller.obstacle_margin: robust``); empty: the paper's mean margin.
     """
 
     kappa: float
@@ -102,21 +107,35 @@ class NavParams:
     separation_scale: float = 0.5
     slow_radius: float = 0.5
     escape: float = 0.5
+    obstacle_z: tuple[float, ...] = ()
 
 
 def communication_obstacle(
     x: FloatArray, others: FloatArray, comm: CommTerm, e: float
 ) -> tuple[float, FloatArray] | None:
-    """Eq. 7 and its gradient in ``x``; None when the robot is constrained by no flow."""
+    """Eq. 7 and its gradient in ``x``; None when the robot is constrained by no flow.
+
+    With ``comm.z`` the margin is robust: ``a_i^k - z_k sd_i^k``, ``(sd_i^k)^2 =
+    sum_j (alpha_ij^k)^2 V_ij + sum_j (alpha_ji^k)^2 V_ji`` (the planner's eq. 5 with the routing
+    held fixed), gradient ``grad a - z grad((sd)^2) / (2 sd)`` (0 for the sd term where sd = 0).
+    """
     constrained = comm.flows.destination != comm.own_index
     if not constrained.any() or others.shape[0] == 0:
         return None
     r_out, r_in, g_out, g_in = comm.rates.rates_and_gradients(x, others)
     margin = r_out @ comm.alpha_out - r_in @ comm.alpha_in
+    grads = g_out.T @ comm.alpha_out - g_in.T @ comm.alpha_in  # (2, K)
+    if comm.z:
+        v_out, v_in, gv_out, gv_in = comm.rates.variances_and_gradients(x, others)
+        sq_out, sq_in = comm.alpha_out**2, comm.alpha_in**2
+        sd = np.sqrt(np.maximum(v_out @ sq_out + v_in @ sq_in, 0.0))
+        z = np.asarray(comm.z, dtype=np.float64)
+        g_var = gv_out.T @ sq_out + gv_in.T @ sq_in
+        margin = margin - z * sd
+        grads = grads - np.where(sd > 0.0, z / (2.0 * np.maximum(sd, 1e-300)), 0.0) * g_var
     value = np.where(constrained, margin - comm.flows.a_min + e, np.inf)
     k = int(np.argmin(value))
-    grad = g_out.T @ comm.alpha_out[:, k] - g_in.T @ comm.alpha_in[:, k]
-    return float(value[k]), np.asarray(grad, dtype=np.float64)
+    return float(value[k]), np.asarray(grads[:, k], dtype=np.float64)
 
 
 def _squash(value: float, grad: FloatArray, scale: float) -> tuple[float, FloatArray]:

@@ -36,6 +36,12 @@ class RateModel:
         g_out, g_in = self.gradients(x, others)
         return r_out, r_in, g_out, g_in
 
+    def variances_and_gradients(
+        self, x: FloatArray, others: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(V_out, V_in, dV_out/dx, dV_in/dx)``: the links' rate variances (robust eq. 7)."""
+        raise NotImplementedError(f"{type(self).__name__} has no rate variances")
+
 
 @dataclass(frozen=True)
 class ChannelRates(RateModel):
@@ -67,6 +73,24 @@ class ChannelRates(RateModel):
             g_out[:, axis] = (o_p - o_m) / (2.0 * self.h)
             g_in[:, axis] = (i_p - i_m) / (2.0 * self.h)
         return g_out, g_in
+
+    def variances_and_gradients(
+        self, x: FloatArray, others: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(V_out, V_in, dV_out/dx, dV_in/dx)`` by the same central differences."""
+        def var(p: FloatArray) -> tuple[FloatArray, FloatArray]:
+            _, v = self.matrices(np.vstack([np.reshape(p, (1, 2)), others]))
+            return v[0, 1:], v[1:, 0]
+
+        v_out, v_in = var(x)
+        g_out, g_in = np.zeros((others.shape[0], 2)), np.zeros((others.shape[0], 2))
+        for axis in range(2):
+            step = np.zeros(2)
+            step[axis] = self.h
+            (o_p, i_p), (o_m, i_m) = var(x + step), var(x - step)
+            g_out[:, axis] = (o_p - o_m) / (2.0 * self.h)
+            g_in[:, axis] = (i_p - i_m) / (2.0 * self.h)
+        return v_out, v_in, g_out, g_in
 
 
 LinksFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
@@ -102,10 +126,28 @@ class LinkRates(RateModel):
         self, x: FloatArray, others: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(R_out, R_in, dR_out/dx, dR_in/dx)`` from one call of five points."""
+        mean, _ = self._five(x, others)
+        return _central(mean, self.h)
+
+    def variances_and_gradients(
+        self, x: FloatArray, others: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(V_out, V_in, dV_out/dx, dV_in/dx)`` from one call of five points."""
+        _, var = self._five(x, others)
+        return _central(var, self.h)
+
+    def _five(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``links`` at the robot and its four displaced copies (5, M) each."""
         offsets = np.array([[0.0, 0.0], [self.h, 0.0], [-self.h, 0.0], [0.0, self.h], [0.0, -self.h]])
-        mean, _ = self.links(np.reshape(x, (1, 2)) + offsets, others)
-        g = np.stack([mean[1] - mean[2], mean[3] - mean[4]], axis=1) / (2.0 * self.h)
-        return mean[0], mean[0].copy(), g, g.copy()
+        return self.links(np.reshape(x, (1, 2)) + offsets, others)
+
+
+def _central(
+    values: FloatArray, h: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Reciprocal value and central-difference gradient from five rows (robot, +x, -x, +y, -y)."""
+    g = np.stack([values[1] - values[2], values[3] - values[4]], axis=1) / (2.0 * h)
+    return values[0], values[0].copy(), g, g.copy()
 
 
 @dataclass(frozen=True)
@@ -114,13 +156,15 @@ class EvaluatedRates(RateModel):
 
     A controller that needs a robot's links for its routing anyway evaluates them once (with
     :meth:`RateModel.rates_and_gradients`) and hands them to the navigation function in this
-    form; it answers for that position and those others only.
+    form; it answers for that position and those others only. ``variances`` holds
+    :meth:`RateModel.variances_and_gradients` when the robust communication obstacle needs them.
     """
 
     r_out: FloatArray
     r_in: FloatArray
     g_out: FloatArray
     g_in: FloatArray
+    variances: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
 
     def rates(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return the stored ``(R_out, R_in)``."""
@@ -129,6 +173,14 @@ class EvaluatedRates(RateModel):
     def gradients(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return the stored gradients."""
         return self.g_out, self.g_in
+
+    def variances_and_gradients(
+        self, x: FloatArray, others: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return the stored ``(V_out, V_in, dV_out/dx, dV_in/dx)`` (if evaluated)."""
+        if self.variances is None:
+            return super().variances_and_gradients(x, others)
+        return self.variances
 
 
 @dataclass(frozen=True)

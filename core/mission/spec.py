@@ -168,6 +168,28 @@ class ControllerSpec(_Strict):
     kappa: float = Field(default=4.0, gt=0.0, le=50.0, description="Navigation function exponent.")
     tolerance_e: float = Field(default=0.05, ge=0.0, le=1.0, description="e of eq. 7.")
     gain: float = Field(default=1.0, gt=0.0, le=100.0, description="Navigation velocity gain.")
+    alpha_penalty: float = Field(
+        default=0.01, gt=0.0, le=10.0,
+        description="c of V(alpha) = -c alpha^2 in the distributed routing (eq. 10).",
+    )
+    utility_offset: float = Field(
+        default=0.1, gt=0.0, le=1.0,
+        description="e_u of the source utility U = log(a - a_min + e_u) (eq. 10).",
+    )
+    relay_utility: float = Field(
+        default=0.0, ge=0.0, le=10.0,
+        description="Weight of log(a + e_u) at the relays (0: relays only keep a margin >= 0).",
+    )
+    obstacle_margin: Literal["mean", "robust"] = Field(
+        default="mean",
+        description="Communication obstacle (eq. 7) on the mean margin (the paper's) or on the mean "
+        "minus obstacle_z standard deviations.",
+    )
+    obstacle_z: float | None = Field(
+        default=None, ge=0.0, le=10.0,
+        description="robust: standard deviations below the mean; null: the planner's z of eq. 5, "
+        "Phi^-1 of the strictest flow confidence.",
+    )
 
 
 class TimeTrigger(_Strict):

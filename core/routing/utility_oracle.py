@@ -11,6 +11,7 @@ cvxpy. ``U = w log(a - a_min + e_u)`` at each flow's source (``w log(a + e_u)`` 
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,8 +42,7 @@ def solve_utility_problem(
     margin_utility: bool = True, link_min: float = 0.0, active: BoolArray | None = None,
 ) -> UtilityOptimum:
     """Solve problem (10) for mean rates ``rates`` (N, N); inactive robots are left out."""
-    import cvxpy as cp
-
+    cp: Any = importlib.import_module("cvxpy")  # ships no usable types
     n = rates.shape[0]
     on = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
     r = rates * np.outer(on, on) * (rates > link_min)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import cvxpy as cp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, example, given, settings
@@ -27,6 +26,7 @@ from commsnav.core.control.dual_routing import (
 )
 from commsnav.core.control.messages import NeighbourMessage, RoutingFields
 from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
+from commsnav.core.routing.utility_oracle import solve_utility_problem
 
 STRONG = FinkChannel(l0_dbm=-43.0)
 THESIS = FinkChannel(l0_dbm=-53.0)
@@ -41,27 +41,10 @@ def flows_of(n: int, flows: tuple[Flow, ...]) -> list[LocalFlows]:
 def optimum(rates: np.ndarray, flows: tuple[Flow, ...], p: DualParams,
             active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Problem (10) solved centrally with cvxpy for the same U and V (inactive robots left out)."""
-    n, k = rates.shape[0], len(flows)
-    on = np.ones(n, dtype=bool) if active is None else active
-    r = rates * (rates > p.link_min)
-    al = [cp.Variable((n, n), nonneg=True) for _ in range(k)]
-    cons = [sum(cp.sum(a, axis=1) for a in al) <= 1]
-    obj = 0
-    ms = []
-    for a, f in zip(al, flows, strict=True):
-        cons.append(cp.diag(a) == 0)
-        m = cp.sum(cp.multiply(a, r), axis=1) - cp.multiply(
-            cp.sum(cp.multiply(a, r), axis=0), (np.arange(n) != f.destination).astype(float))
-        ms.append(m)
-        obj = obj - p.c * cp.sum_squares(a)
-        for i in range(n):
-            if i == f.destination or not on[i]:
-                continue
-            amin = f.a_min if i == f.source else 0.0
-            cons.append(m[i] >= amin)
-            obj = obj + p.w * cp.log(cp.minimum(m[i], max(1.0, amin)) - amin + p.e_u)
-    cp.Problem(cp.Maximize(obj), cons).solve(solver=cp.CLARABEL)
-    return np.stack([a.value for a in al], -1), np.stack([m.value for m in ms], -1)
+    opt = solve_utility_problem(rates, flows, c=p.c, w=p.w, relay_w=p.relay_w, e_u=p.e_u,
+                                margin_utility=p.margin_utility, link_min=p.link_min,
+                                active=active)
+    return opt.alpha, opt.margin
 
 
 def lp_slack(rates: np.ndarray, flows: tuple[Flow, ...]) -> float:
@@ -88,7 +71,7 @@ def test_capped_simplex_projection_is_the_euclidean_projection(vals: list[float]
 
 
 def test_margin_target_solves_u_prime_equals_lambda() -> None:
-    fl = LocalFlows(np.array([0.5]), np.array([0]))
+    fl = LocalFlows(np.array([0.5]), np.array([0]), np.array([True]))
     p = DualParams()
     for lam in [2.0, 4.0, 9.0]:
         a = margin_target(np.array([lam]), fl, p)[0]

@@ -43,7 +43,7 @@ P = NavParams(kappa=4.0, tolerance_e=0.05, clearance=0.3, separation=0.6, v_max=
 
 
 def source_term(alpha_out: np.ndarray, alpha_in: np.ndarray, a_min: float = 0.5) -> CommTerm:
-    flows = LocalFlows(np.array([a_min]), np.array([0]))
+    flows = LocalFlows(np.array([a_min]), np.array([0]), np.array([True]))
     return CommTerm(alpha_out.reshape(-1, 1), alpha_in.reshape(-1, 1), flows, 3, FINK)
 
 
@@ -181,7 +181,7 @@ def test_leaves_a_breached_clearance() -> None:
 
 
 def test_destination_has_no_communication_obstacle() -> None:
-    flows = LocalFlows(np.array([0.0]), np.array([3]))
+    flows = LocalFlows(np.array([0.0]), np.array([3]), np.array([False]))
     comm = CommTerm(np.zeros((1, 1)), np.ones((1, 1)), flows, 3, FINK)
     assert communication_obstacle(np.zeros(2), np.array([[30.0, 0.0]]), comm, P.tolerance_e) is None
 
@@ -191,7 +191,7 @@ def test_comm_term_from_state_reads_recent_neighbours() -> None:
     alpha_row = np.array([[0.0], [0.0], [0.0], [0.7]])
     msgs = [NeighbourMessage(1, 0.0, np.array([5.0, 0.0]), np.ones(1), alpha_row)]
     s = receive(s, 3, msgs)
-    others, term = comm_term_from_state(s, 3, LocalFlows(np.array([0.5]), np.array([0])),
+    others, term = comm_term_from_state(s, 3, LocalFlows(np.array([0.5]), np.array([0]), np.array([True])),
                                         FINK, 3)
     np.testing.assert_array_equal(others, [[5.0, 0.0]])
     assert term.alpha_in[0, 0] == 0.7
