@@ -95,7 +95,7 @@ class DualParams:
     eps: float = 0.1
     gamma: float = 0.5
     momentum: float = 0.0
-    floor: float = 0.001
+    floor: float = 0.05
     shrink: float = 0.5
     damp: bool = True
     restart: bool = False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -145,37 +146,43 @@ def test_messages_round_trip_through_dict_and_float32() -> None:
 
 
 def test_converges_to_the_centralised_optimum_of_problem_10() -> None:
+    """Margins within 0.01 of the optimum after 600 rounds (measured: 343; the old every-node
+    utility with c = 0.5 took 8). The routing itself is only claimed within 0.02 (measured
+    0.013): with V = -0.01 alpha^2 a 0.01 change of alpha moves the objective by ~1e-6, so the
+    rows settle long after the margins."""
     rates, _ = STRONG.matrices(CHAIN)
     p = DualParams()
     a_ref, m_ref = optimum(rates, FLOW, p)
-    run = run_static(rates, flows_of(5, FLOW), p, 150)
-    np.testing.assert_allclose(run.alpha[-1], a_ref, atol=2e-3)
-    np.testing.assert_allclose(run.margin[-1], m_ref, atol=2e-3)
+    run = run_static(rates, flows_of(5, FLOW), p, 600)
+    np.testing.assert_allclose(run.margin[-1], m_ref, atol=0.01)
+    np.testing.assert_allclose(run.alpha[-1], a_ref, atol=0.02)
     # what each robot believes equals eq. 1 computed from everybody's rows
     believed = np.stack([s.margin for s in run.states])
     np.testing.assert_allclose(believed[1:], run.margin[-1][1:], atol=1e-3)
 
 
 def test_two_flows_converge_to_the_centralised_optimum() -> None:
+    """Margins within 0.01 after 600 rounds (measured: 101); alpha is not claimed (above)."""
     pos = np.array([[0.0, 0.0], [5.0, 1.0], [10.0, 0.0], [14.0, 3.0], [12.0, -4.0]])
     flows = (Flow(3, 0, 0.3), Flow(4, 0, 0.3))
     rates, _ = STRONG.matrices(pos)
     p = DualParams()
-    a_ref, m_ref = optimum(rates, flows, p)
-    run = run_static(rates, flows_of(5, flows), p, 300)
-    np.testing.assert_allclose(run.alpha[-1], a_ref, atol=5e-3)
-    np.testing.assert_allclose(run.margin[-1], m_ref, atol=5e-3)
+    _, m_ref = optimum(rates, flows, p)
+    run = run_static(rates, flows_of(5, flows), p, 600)
+    np.testing.assert_allclose(run.margin[-1], m_ref, atol=0.01)
 
 
-def settle(run_alpha: np.ndarray, run_margin: np.ndarray, a_ref: np.ndarray,
-           m_ref: np.ndarray, on: np.ndarray, tol: float = 0.01) -> int:
-    da = np.abs(run_alpha[:, on] - a_ref[None, on]).reshape(len(run_alpha), -1).max(1)
+def settle(run_margin: np.ndarray, m_ref: np.ndarray, on: np.ndarray, tol: float = 0.01) -> int:
+    """Rounds until every active robot's margins stay within ``tol`` of the optimum."""
     dm = np.abs(run_margin[:, on] - m_ref[None, on]).reshape(len(run_margin), -1).max(1)
-    bad = np.flatnonzero((da > tol) | (dm > tol))
+    bad = np.flatnonzero(dm > tol)
     return int(bad[-1] + 1) if bad.size else 0
 
 
-def test_corridor_chain_reconverges_within_30_rounds_after_links_change() -> None:
+def test_corridor_chain_reconverges_within_100_rounds_after_links_change() -> None:
+    """A relay moves 3 m, another is removed, then returns: the margins re-settle in 37, 85 and
+    37 rounds (measured with U at the source only and c = 0.01; 2-13 with the old every-node
+    utility and c = 0.5, whose dual is better conditioned); the claim is 100."""
     p = DualParams()
     fl = flows_of(5, FLOW)
     moved = CHAIN.copy()
@@ -183,25 +190,27 @@ def test_corridor_chain_reconverges_within_30_rounds_after_links_change() -> Non
     on = np.ones(5, dtype=bool)
     off = on.copy()
     off[3] = False
-    run = run_static(STRONG.matrices(CHAIN)[0], fl, p, 60)
+    run = run_static(STRONG.matrices(CHAIN)[0], fl, p, 600)
     states = run.states
     for pos, act in [(moved, on), (moved, off), (moved, on)]:
         rates = STRONG.matrices(pos)[0] * np.outer(act, act)
-        a_ref, m_ref = optimum(rates, FLOW, p, act)
-        run = run_static(rates, fl, p, 80, states=states, active=act)
-        assert settle(run.alpha, run.margin, a_ref, m_ref, act) <= 30
+        _, m_ref = optimum(rates, FLOW, p, act)
+        run = run_static(rates, fl, p, 150, states=states, active=act)
+        assert settle(run.margin, m_ref, act) <= 100
         states = run.states
 
 
 def test_scaled_step_beats_the_constant_step() -> None:
+    """Cold start on the chain: Jacobi 343 rounds; the paper's constant step 0.1 does not settle
+    in 1000 (its stable value shrinks like c / R^2, field notes)."""
     rates, _ = STRONG.matrices(CHAIN)
     fl = flows_of(5, FLOW)
     res = {}
     for name, p in [("const", DualParams(step="constant", eps=0.1)), ("jacobi", DualParams())]:
-        a_ref, m_ref = optimum(rates, FLOW, p)
-        run = run_static(rates, fl, p, 400)
-        res[name] = settle(run.alpha, run.margin, a_ref, m_ref, np.ones(5, dtype=bool))
-    assert res["jacobi"] * 5 < res["const"]
+        _, m_ref = optimum(rates, FLOW, p)
+        run = run_static(rates, fl, p, 1000)
+        res[name] = settle(run.margin, m_ref, np.ones(5, dtype=bool))
+    assert res["jacobi"] * 2 < res["const"]
 
 
 @st.composite
@@ -216,15 +225,20 @@ def chains(draw: st.DrawFn) -> tuple[np.ndarray, FinkChannel]:
 # Found by CI: a 6-robot thesis-channel chain with slack 0.152 whose source margin is 0.4983
 # after 150 rounds, 0.4994 after 200 and 0.5 after 400: the claim was 150 rounds, it is 200.
 SLOW_CHAIN = (np.array([[0.0, 0.0], [3.0, 0.0], [9.0, 0.0], [15.0, 0.0], [22.0, 0.0], [28.0, 0.0]]), THESIS)
+# Found with U at the source only and c = 0.01: 3 robots whose relay margin settles in 880 rounds.
+SLOW_TRIO = (np.array([[0.0, 0.0], [8.0, 0.0], [11.0, 0.0]]), THESIS)
+EXAMPLES = 40 if os.environ.get("COMMSNAV_EXHAUSTIVE") else 5
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.filter_too_much])
 @given(chains())
 @example(SLOW_CHAIN)
+@example(SLOW_TRIO)
 def test_random_feasible_chains_reach_integrity(case: tuple[np.ndarray, FinkChannel]) -> None:
     """Chains feasible with mean rates by a slack >= 0.15 (centralised check) meet (2) within
-    200 rounds (worst case over 310 random chains: 114 rounds; SLOW_CHAIN above needs 200).
+    1200 rounds (SLOW_CHAIN above: 543 with the source-only utility and c = 0.01, SLOW_TRIO 880;
+    200 with the old every-node utility and c = 0.5). COMMSNAV_EXHAUSTIVE=1 draws 40 chains.
     Tighter chains converge too, but the dual of a formation whose airtime caps all bind is
     badly conditioned (kappa ~ 500 measured), so no round count is claimed for them. The
     examples are derandomized so that CI runs the same chains every time."""
@@ -234,7 +248,7 @@ def test_random_feasible_chains_reach_integrity(case: tuple[np.ndarray, FinkChan
     rates, _ = ch.matrices(pos)
     slack = lp_slack(rates, flows)
     fl = flows_of(n, flows)
-    run = run_static(rates, fl, DualParams(), 200)
+    run = run_static(rates, fl, DualParams(), 1200)
     alpha = run.alpha[-1]
     assert alpha.sum(axis=(1, 2)).max() <= 1 + 1e-9  # transmit shares (2)
     assert (alpha >= 0).all()
@@ -242,10 +256,12 @@ def test_random_feasible_chains_reach_integrity(case: tuple[np.ndarray, FinkChan
     a_min = np.array([f.a_min[0] for f in fl])[1:]
     event("slack >= 0.15" if slack >= 0.15 else "infeasible" if slack < 0 else "tight")
     if slack >= 0.15:
-        assert (margins >= a_min - 1e-3).all(), (slack, margins)
+        # relays' constraints are active at the optimum (margin 0, no relay utility): the dual
+        # approaches them from either side, so integrity is claimed within 0.01
+        assert (margins >= a_min - 0.01).all(), (slack, margins)
         slacks = [integrity_slack(s, i, f)[0] for i, (s, f) in enumerate(zip(run.states, fl,
                                                                               strict=True))]
-        assert min(slacks[1:]) >= -1e-3
+        assert min(slacks[1:]) >= -0.01
     elif slack < 0:  # infeasible: the robots cannot all believe they are fine
         assert (margins < a_min - 1e-6).any()
         assert run.lam.max() <= DualParams().lam_max
