@@ -11,7 +11,11 @@ channel, the sensing robot's (source's) margin of:
   relays included, ``c = 0.5``), converged (``--rounds`` rounds from a cold start);
 * ``after``: the same with the new objective (U at the source only, relays >= 0,
   ``c = 0.01``), and the rounds it needs to settle within 0.01 of the central optimum of its
-  problem (10) (cvxpy, core/routing/utility_oracle.py).
+  problem (10) (cvxpy, core/routing/utility_oracle.py);
+* ``robust beta``: the least value of the robust communication obstacle (eq. 7 with
+  ``a - z sd``, z the plan's, tolerance e) over the robots for the converged ``after`` routing,
+  at the waypoint itself: below 0 the robust obstacle would hold a robot short of the
+  planner's own waypoint (the reason ``controller.obstacle_margin`` defaults to ``mean``).
 
 Run:  .venv/bin/python bench/routing_objective.py [--rounds 800] [--every 1]
 """
@@ -47,6 +51,16 @@ def settle(err: np.ndarray) -> int | None:
     return int(bad[-1] + 1) if bad.size else 0
 
 
+def robust_beta(alpha: np.ndarray, mean: np.ndarray, var: np.ndarray, dest: int, src: int,
+                a_min: float, z: float, e: float) -> float:
+    """Least robust eq. 7 value over the robots other than the destination (one flow)."""
+    a = (alpha * mean).sum(1) - (alpha * mean).sum(0)
+    sd = np.sqrt((alpha**2 * var).sum(1) + (alpha**2 * var).sum(0))
+    need = np.where(np.arange(mean.shape[0]) == src, a_min, 0.0)
+    value = a - z * sd - need + e
+    return float(np.delete(value, dest).min())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=800)
@@ -65,7 +79,7 @@ def main() -> None:
     print(f"levine-corner, plan seed 0, {plan.formations_array().shape[0]} waypoints; source "
           f"margin (a_min {amin}); distributed after {args.rounds} rounds from a cold start")
     print(f"{'wp':>3} {'LP':>6} {'robust':>7} {'(mean)':>7} {'before':>7} {'after':>7} "
-          f"{'opt(10)':>8} {'settle':>7} {'relay min':>9}")
+          f"{'opt(10)':>8} {'settle':>7} {'relay min':>9} {'robust beta':>12}")
     rows = []
     for w, pos in enumerate(plan.formations_array()):
         if w % args.every:
@@ -86,10 +100,12 @@ def main() -> None:
         err = np.abs(run.margin - opt.margin[None]).reshape(args.rounds, -1).max(1)
         s = settle(err)
         relay = np.delete(out[1][:, 0], [src, int(dest[0])]).min()
-        rows.append((a_lp, a_rb, rb_mean, out[0][src, 0], out[1][src, 0], s))
+        beta = robust_beta(run.alpha[-1][..., 0], mean, var, int(dest[0]), src, amin,
+                           spec.z, mission.spec.controller.tolerance_e)
+        rows.append((a_lp, a_rb, rb_mean, out[0][src, 0], out[1][src, 0], s, beta))
         print(f"{w:3d} {a_lp:6.3f} {a_rb:7.3f} {rb_mean:7.3f} {out[0][src, 0]:7.3f} "
               f"{out[1][src, 0]:7.3f} {opt.margin[src, 0]:8.3f} "
-              f"{'never' if s is None else s:>7} {relay:9.4f}")
+              f"{'never' if s is None else s:>7} {relay:9.4f} {beta:12.3f}")
     arr = np.array([r[:5] for r in rows])
     print(f"range over waypoints: LP {arr[:, 0].min():.2f}-{arr[:, 0].max():.2f}, robust "
           f"{arr[:, 1].min():.2f}-{arr[:, 1].max():.2f}, before {arr[:, 3].min():.2f}-"
@@ -97,6 +113,9 @@ def main() -> None:
     print(f"mean after / before: {np.mean(arr[:, 4] / arr[:, 3]):.3f}; mean after - LP: "
           f"{np.mean(arr[:, 4] - arr[:, 0]):+.4f}; waypoints where after < robust: "
           f"{int(np.sum(arr[:, 4] < arr[:, 1]))}, before < robust: {int(np.sum(arr[:, 3] < arr[:, 1]))}")
+    betas = np.array([r[6] for r in rows])
+    print(f"robust obstacle below 0 at {int(np.sum(betas < 0))} of {len(betas)} waypoints "
+          f"(least {betas.min():.3f}): it would hold a robot short of its own waypoint there")
     settles = [r[5] for r in rows]
     done = [v for v in settles if v is not None]
     print(f"after: settle rounds median {np.median(done) if done else float('nan'):.0f}, max "
