@@ -26,7 +26,6 @@ ALLOWED = {
 # mission fields that core may leave unread, with the reason
 UNREAD = {
     "MissionSpec.description": "free text for people; shown by commsnav validate",
-    "ControllerSpec.gain": "the navigation gain k of the gradient flow u = -k grad(phi) (issue 11)",
 }
 
 

@@ -80,6 +80,8 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
             clearance=robot.radius + planner.clearance,
             separation=planner.safe_distance,
             v_max=robot.max_speed,
+            step=planner.waypoint_step,
+            gain=ctl.gain,
         )
         configs.append(
             ControllerConfig(

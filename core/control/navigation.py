@@ -1,6 +1,7 @@
 """Navigation function with communication obstacles (paper eq. 7-9), one robot at a time.
 
-``phi_i = rho / (rho^kappa + beta^2)^(1/kappa)`` with ``rho = ||x_i - x_i0||^2`` (eq. 8) and
+``phi_i = rho / (rho^kappa + beta^2)^(1/kappa)`` with ``rho = ||x_i - x_i0||^2 / s^2`` (eq. 8,
+distances counted in waypoint steps ``s``, see "Gradient and speed" below) and
 ``beta`` the product of obstacle functions (Rimon-Koditschek), each positive in free space and
 zero on the boundary of what must be avoided:
 
@@ -22,13 +23,32 @@ routing relies on), slowed by the physical factor so that walls still stop it; w
 routing to climb (cold start) it halts. Inside free space a robot whose margin shrinks
 (a stalled relay, paper 4.2) slows and stops at the obstacle's edge.
 
-Gradient and speed: ``grad phi = beta (beta grad rho - (2/kappa) rho grad beta) /
-(rho^kappa + beta^2)^(1 + 1/kappa)``, written so that the ``rho^kappa`` terms cancel
-analytically. Far from the goal ``phi -> 1`` and ``grad phi`` vanishes like ``rho^-kappa``, so a
-fixed gain is useless: the command is the direction of ``-grad phi`` at the robot's speed,
-slowed linearly inside ``slow_radius`` of the goal (``u = -v_max * min(1, ||x - x0|| /
-slow_radius) * grad phi / ||grad phi||``). It still descends ``phi``, so obstacles stay
-repelling: as ``beta -> 0`` the direction tends to ``grad beta``.
+Gradient and speed (eq. 9 as a gradient flow): ``grad phi = beta D / (rho^kappa +
+beta^2)^(1 + 1/kappa)`` with ``D = beta grad rho - (2/kappa) rho grad beta`` (the ``rho^kappa``
+terms cancel analytically), and the command is ``u = -k grad phi`` saturated at ``v_max``.
+How ``grad phi`` scales fixes ``k``:
+
+* with ``beta``: every obstacle factor is a ``tanh`` that saturates at 1, so in free space
+  ``beta = 1`` and ``grad beta = 0`` whatever the map and the team, and ``||grad phi|| = f(u)
+  / s`` with ``f(u) = 2 u / (u^(2 kappa) + 1)^(1 + 1/kappa)`` depends on the distance ``u =
+  d / s`` to the goal alone, in units of the planner's waypoint step ``s``. The normalisation
+  (docs/reproduction.md) ``k = gain * v_max * s / f(1)`` is therefore well defined: gain 1
+  commands exactly the top speed at one waypoint step from the waypoint in free space. ``rho``
+  is counted in steps because ``rho^kappa`` and ``beta^2`` are added in eq. 8: in metres the
+  shape of ``phi`` around one step (where the command is normalised) would change with the
+  step, and a 2 m step would drive at top speed to within centimetres of the goal. Near an
+  obstacle the factor ``beta`` and the balance inside ``D`` shrink the gradient, so the robot
+  slows and, where the attraction and the obstacle's push cancel (``D = 0``: a robot held by
+  its communication obstacle, paper 4.2), stands still instead of chattering;
+* with distance: ``f`` peaks at ``u = (2 kappa + 1)^(-1 / (2 kappa))`` (0.76 steps for kappa
+  4) and then vanishes like ``u^-(2 kappa + 1)`` (``phi -> 1``): with one constant ``k`` a
+  robot two steps from its goal would crawl and the distributed baseline, whose only goal is
+  tens of metres away, would not move at all, deciding its claim (3.2) by a scale rather
+  than by local minima.
+  So beyond one step the gain grows as ``k(u) = gain * v_max * s / f(u)``, which keeps the
+  free-space command at top speed; within one step (where the curator keeps a hybrid robot)
+  ``k`` is the constant above, the literal eq. 9. A positive scalar gain does not change
+  the flow's direction, its equilibria or the descent of ``phi``: obstacles stay repelling.
 
 Rates: a :class:`RateModel` gives ``R_ij`` and ``R_ji`` and their gradients in ``x_i``.
 The models live in :mod:`commsnav.core.control.rates`: :class:`LinkRates` (what the controller
@@ -75,20 +95,23 @@ class CommTerm:
 class NavParams:
     """Navigation-function tuning.
 
-    The first five come from the mission (``controller``, ``planner`` and the robot; built in
-    :func:`commsnav.core.control.configs.controller_configs`) and have no default here; the
-    others are internal shapes of the obstacle functions.
+    The first seven come from the mission (``controller``, ``planner`` and the robot; built in
+    :func:`commsnav.core.control.configs.controller_configs`; the first five have no default
+    here, ``step`` and ``gain`` default to the schema's); the others are internal shapes of
+    the obstacle functions.
 
     Attributes:
         kappa: Exponent of eq. 8.
         tolerance_e: Tolerance e of the communication obstacle (eq. 7).
         clearance: Distance to physical obstacles that counts as contact [m].
         separation: Safe robot-robot distance [m].
-        v_max: Speed far from the goal [m/s].
+        v_max: The robot's top speed, where the command saturates [m/s].
+        step: Distance to the waypoint at which the free-space command is ``gain * v_max``
+            (``planner.waypoint_step``) [m].
+        gain: ``controller.gain`` (1: top speed at one ``step`` in free space).
         comm_scale: Squashing scale of the communication obstacle (rate units).
         obstacle_scale: Squashing scale of physical obstacles [m].
         separation_scale: Squashing scale of robot-robot terms [m].
-        slow_radius: Distance to the goal inside which the speed falls linearly [m].
         escape: Fraction of ``v_max`` used to get back into free space.
     """
 
@@ -97,10 +120,11 @@ class NavParams:
     clearance: float
     separation: float
     v_max: float
+    step: float = 1.0
+    gain: float = 1.0
     comm_scale: float = 0.1
     obstacle_scale: float = 0.5
     separation_scale: float = 0.5
-    slow_radius: float = 0.5
     escape: float = 0.5
 
 
@@ -178,7 +202,7 @@ def navigation_function(
 ) -> tuple[float, FloatArray]:
     """``phi`` of eq. 8 and its exact gradient in ``x`` (given the gradients of the rates)."""
     x = np.asarray(x, dtype=np.float64)
-    diff = x - np.asarray(goal, dtype=np.float64)
+    diff = (x - np.asarray(goal, dtype=np.float64)) / params.step
     rho = float(diff @ diff)
     beta, g_beta = obstacle_product(x, others, params, obstacles, comm)
     k = params.kappa
@@ -186,7 +210,7 @@ def navigation_function(
     if den <= 0.0:
         return 0.0, np.zeros(2)
     phi = rho / den ** (1.0 / k)
-    grad = beta * (beta * 2.0 * diff - (2.0 / k) * rho * g_beta) / den ** (1.0 + 1.0 / k)
+    grad = beta * (beta * 2.0 * diff / params.step - (2.0 / k) * rho * g_beta) / den ** (1.0 + 1.0 / k)
     return phi, np.asarray(grad, dtype=np.float64)
 
 
@@ -198,7 +222,7 @@ def velocity(
     obstacles: Sequence[ObstacleFn] = (),
     comm: CommTerm | None = None,
 ) -> FloatArray:
-    """Velocity command (eq. 9): along ``-grad phi`` at ``v_max``, slowed near the goal.
+    """Velocity command (eq. 9): ``u = -k grad phi`` saturated at ``v_max`` (module docstring).
 
     Outside free space (module docstring): a breached clearance or separation is left along
     the gradient of the breached terms at ``escape * v_max``; a violated margin is climbed at
@@ -218,9 +242,31 @@ def velocity(
     if c is not None:
         squashed.append(_squash(c[0], c[1], params.comm_scale))
     beta, g_beta = _product(squashed)
-    # direction of -grad phi without the positive factor beta / den^(1 + 1/kappa)
-    direction = -(beta * 2.0 * diff - (2.0 / params.kappa) * dist**2 * g_beta)
-    return _along(direction, params.v_max * min(1.0, dist / params.slow_radius))
+    s, u = params.step, dist / params.step
+    d_x = beta * 2.0 * diff / (s * s) - (2.0 / params.kappa) * u * u * g_beta  # D, per metre
+    return _saturate(-gradient_gain(u, beta, params) * d_x, params.v_max)
+
+
+def gradient_gain(u: float, beta: float, params: NavParams) -> float:
+    """``k(u) * beta / (rho^kappa + beta^2)^(1 + 1/kappa)``: what multiplies ``D`` in ``u``.
+
+    ``k(u) = gain * v_max * s / f(max(u, 1))`` at ``u`` steps from the goal (eq. 9
+    normalised, module docstring); written as one ratio of the free-space and the actual
+    denominators so that neither overflows.
+    """
+    kappa = params.kappa
+    ref = max(u, 1.0)
+    free = (ref ** (2.0 * kappa) + 1.0) / (u ** (2.0 * kappa) + beta * beta)
+    gain = params.gain * params.v_max * params.step
+    return float(gain * beta * free ** (1.0 + 1.0 / kappa) / (2.0 * ref))
+
+
+def _saturate(command: FloatArray, v_max: float) -> FloatArray:
+    """``command`` scaled down to ``v_max`` if it is faster."""
+    speed = float(np.linalg.norm(command))
+    if speed > v_max:
+        command = command * (v_max / speed)
+    return np.asarray(command, dtype=np.float64)
 
 
 def _along(direction: FloatArray, speed: float) -> FloatArray:

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.special import erf
@@ -207,3 +208,44 @@ def test_link_rates_match_channel_rates_with_walls():
         slow, fast = ChannelRates(channel.matrices), LinkRates(channel.links)
         np.testing.assert_allclose(slow.rates(x, others), fast.rates(x, others))
         np.testing.assert_allclose(slow.gradients(x, others), fast.gradients(x, others), atol=1e-9)
+
+
+def held(goal_x: float) -> tuple[np.ndarray, CommTerm, np.ndarray]:
+    """A source whose only relay is at the origin, driven towards a goal beyond its reach."""
+    relay = np.array([[0.0, 0.0]])
+    comm = source_term(np.array([1.0]), np.array([0.0]))  # R = a_min - e = 0.45 near 9.3 m
+    xs = simulate(np.array([6.5, 0.3]), np.array([goal_x, 0.0]), 500, others=relay, comm=comm)
+    return xs, comm, relay
+
+
+@pytest.mark.parametrize("goal_x", [11.0, 20.0])
+def test_a_robot_held_by_its_communication_obstacle_stands_still(goal_x: float) -> None:
+    """Eq. 9 as a gradient flow: at the obstacle's edge the robot stops, it does not chatter."""
+    xs, comm, relay = held(goal_x)
+    last = xs[-101:]  # the last 10 s at dt = 0.1
+    c = communication_obstacle(last[-1], relay, comm, P.tolerance_e)
+    assert c is not None and 0.0 < c[0] < 0.15  # the obstacle binds: it is at its edge
+    assert goal_x - last[-1, 0] > 0.3  # and keeps it from its goal
+    assert np.linalg.norm(last[-1] - last[0]) < 0.1  # net displacement over 10 s
+    assert np.linalg.norm(np.diff(last, axis=0), axis=1).sum() < 0.1  # and no back and forth
+
+
+def test_the_free_space_command_is_top_speed_at_one_waypoint_step() -> None:
+    """The gain normalisation of docs/reproduction.md: gain 1, one step away, no obstacle."""
+    none = np.zeros((0, 2))
+    for step in (0.5, 1.0, 2.0):
+        p = dataclasses.replace(P, step=step)
+        v = velocity(np.array([step, 0.0]), np.zeros(2), none, p)
+        np.testing.assert_allclose(v, [-P.v_max, 0.0], rtol=1e-9)
+        far = velocity(np.array([30.0 * step, 0.0]), np.zeros(2), none, p)
+        np.testing.assert_allclose(far, [-P.v_max, 0.0], rtol=1e-9)  # saturated, not vanished
+        near = velocity(np.array([0.1 * step, 0.0]), np.zeros(2), none, p)
+        assert 0.0 < np.linalg.norm(near) < 0.5 * P.v_max  # a gradient flow: slower near the goal
+        half = velocity(np.array([step, 0.0]), np.zeros(2), none, dataclasses.replace(p, gain=0.5))
+        np.testing.assert_allclose(np.linalg.norm(half), 0.5 * P.v_max, rtol=1e-9)
+
+
+def test_a_free_robot_reaches_its_waypoint() -> None:
+    goal = np.array([1.0, 0.5])
+    xs = simulate(np.zeros(2), goal, 100)
+    assert np.linalg.norm(xs[-1] - goal) < 0.05
