@@ -258,7 +258,7 @@ class Agent:
         inbox = [r.message for r in self.received]
         for msg in inbox:
             self.rows[msg.sender] = msg.alpha
-        self.state, velocity, outbox = step(self.config, self.state, t, point, inbox)
+        self.state, velocity, outbox = step(self.config, self.state, t, point, self.received)
         if not self.stopped:
             self.stats.chunks += self.radio.broadcast(outbox)
             self.stats.sent += 1

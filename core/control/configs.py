@@ -13,6 +13,7 @@ from typing import Protocol
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.controller import ControllerConfig
 from commsnav.core.control.dual_routing import DualParams, local_flows
+from commsnav.core.control.learnt_rates import LearningParams
 from commsnav.core.control.navigation import NavParams
 from commsnav.core.control.rates import LinkRates
 from commsnav.core.maps import nearest_wall
@@ -68,6 +69,11 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
     channel = mission.channel()
     rates = LinkRates(channel.links)
     walls = mission.map.walls
+    learning = (
+        LearningParams.from_mission(ctl.rate_memory, ctl.rate_hz, ctl.rate_prior)
+        if ctl.rates == "learnt"
+        else None
+    )
 
     def wall_fn(x: FloatArray) -> tuple[float, FloatArray]:
         return nearest_wall(walls, x)
@@ -96,6 +102,7 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
                 dual=DualParams(),
                 rates=rates,
                 walls=wall_fn,
+                learning=learning,
             )
         )
     return configs

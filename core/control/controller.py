@@ -4,8 +4,11 @@
 decides in one round of the inner loop (paper section 3.3):
 
 1. the waypoint curator moves the robot's goal x_i0 along its waypoints;
-2. the distributed routing takes one dual step on what the neighbours sent (eq. 10-12);
-3. the navigation function with communication obstacles built from that routing gives the
+2. the link-rate estimator counts the broadcasts heard and missed (``controller.rates:
+   learnt``, :mod:`.learnt_rates`), and the rates ``R_ij`` of this round are its estimates
+   (or the channel model's expected values, ``rates: model``);
+3. the distributed routing takes one dual step on what the neighbours sent (eq. 10-12);
+4. the navigation function with communication obstacles built from that routing gives the
    velocity (eq. 7-9).
 
 The simulator calls it for every robot and carries the outboxes over the simulated channel;
@@ -31,6 +34,13 @@ from commsnav.core.control.dual_routing import (
     receive,
     recent_neighbours,
 )
+from commsnav.core.control.learnt_rates import (
+    LearningParams,
+    LinkCounts,
+    learnt_links,
+    observe,
+    start_counts,
+)
 from commsnav.core.control.messages import NeighbourMessage
 from commsnav.core.control.navigation import (
     CommTerm,
@@ -39,6 +49,7 @@ from commsnav.core.control.navigation import (
     velocity,
 )
 from commsnav.core.control.rates import EvaluatedRates, RateModel
+from commsnav.core.control.received import ReceivedMessage
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +69,8 @@ class ControllerConfig:
         rates: the robot's channel model (its estimate of its link rates, reciprocal), with
             gradients for the communication obstacle.
         walls: distance to the nearest wall and its gradient.
+        learning: how the link rates are learnt from what the robot hears; None: the
+            model's expected rates are used as they are (``controller.rates: model``).
     """
 
     index: int
@@ -71,20 +84,22 @@ class ControllerConfig:
     dual: DualParams
     rates: RateModel
     walls: ObstacleFn
+    learning: LearningParams | None = None
 
 
 @dataclass(frozen=True)
 class ControllerState:
-    """A robot's memory: its curator and its routing."""
+    """A robot's memory: its curator, its routing and what it heard of each link."""
 
     curator: CuratorState
     routing: RoutingState
+    links: LinkCounts
 
 
 def start_state(config: ControllerConfig, t: float = 0.0) -> ControllerState:
-    """Before the first round: first waypoint, cold routing."""
+    """Before the first round: first waypoint, cold routing, nothing heard."""
     k = config.flows.a_min.shape[0]
-    return ControllerState(start_curator(t), initial_state(config.n, k))
+    return ControllerState(start_curator(t), initial_state(config.n, k), start_counts(config.n))
 
 
 def step(
@@ -92,7 +107,7 @@ def step(
     state: ControllerState,
     t: float,
     pose: FloatArray,
-    inbox: Sequence[NeighbourMessage],
+    inbox: Sequence[ReceivedMessage],
 ) -> tuple[ControllerState, FloatArray, NeighbourMessage]:
     """One round of the inner loop at one robot.
 
@@ -101,17 +116,23 @@ def step(
         state: its memory.
         t: the time, s.
         pose: its position (2,).
-        inbox: the messages it heard since the last round.
+        inbox: the messages it received since the last round, with their sequence numbers
+            (messages other than neighbour messages are ignored).
 
     Returns:
         The new state, the velocity command (2,) and the message to broadcast.
     """
     curator = curate(state.curator, t, pose, config.waypoints, config.times, config.delta)
-    heard = receive(state.routing, config.index, inbox)
+    messages = [r.message for r in inbox if isinstance(r.message, NeighbourMessage)]
+    heard = receive(state.routing, config.index, messages)
     # neighbours still fresh after this round's ageing (dual_step ignores the others)
     fresh = recent_neighbours(heard, config.index, config.dual.max_stale - 1)
     others = heard.nb_position[fresh]
+    links = state.links
     r_out, r_in, g_out, g_in = config.rates.rates_and_gradients(pose, others)
+    if config.learning is not None:
+        links = observe(links, inbox, config.learning)
+        r_out, r_in, g_out, g_in = learnt_links(links, fresh, (r_out, r_in, g_out, g_in), config.learning)
     rates_out = np.zeros(config.n)
     rates_out[fresh] = r_out
     rates_in = np.zeros(config.n)
@@ -127,4 +148,4 @@ def step(
         goal = config.waypoints[curator.index]
         command = velocity(pose, goal, others, config.nav, (config.walls,), comm)
     outbox = NeighbourMessage.from_fields(config.index, t, pose, fields)
-    return ControllerState(curator, routing), command, outbox
+    return ControllerState(curator, routing, links), command, outbox

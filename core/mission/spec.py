@@ -167,7 +167,18 @@ class ControllerSpec(_Strict):
     delta: float = Field(default=0.3, gt=0.0, le=10.0, description="Curator: waypoint reached within, m.")
     kappa: float = Field(default=4.0, gt=0.0, le=50.0, description="Navigation function exponent.")
     tolerance_e: float = Field(default=0.05, ge=0.0, le=1.0, description="e of eq. 7.")
-    gain: float = Field(default=1.0, gt=0.0, le=100.0, description="Navigation velocity gain.")
+    gain: float = Field(
+        default=1.0, gt=0.0, le=100.0, description="Navigation gain (1: top speed one waypoint step away)."
+    )
+    rates: Literal["model", "learnt"] = Field(
+        default="learnt", description="Link rates: the model's expected values, or learnt from what is heard."
+    )
+    rate_memory: float = Field(
+        default=2.0, gt=0.0, le=600.0, description="Learnt rates: seconds of broadcasts remembered."
+    )
+    rate_prior: float = Field(
+        default=1.0, ge=0.0, le=100.0, description="Learnt rates: the model's weight, in memories."
+    )
 
 
 class TimeTrigger(_Strict):

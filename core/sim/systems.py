@@ -31,7 +31,6 @@ from commsnav.core.control.controller import ControllerConfig, ControllerState, 
 from commsnav.core.control.dual_routing import network_margins
 from commsnav.core.control.messages import (
     CoordinatorCommand,
-    NeighbourMessage,
     Outgoing,
     PositionReport,
 )
@@ -70,8 +69,7 @@ class LocalTeam:
             if not alive[i]:
                 waypoint[i] = self.states[i].curator.index
                 continue
-            heard = [m.message for m in inboxes[i] if isinstance(m.message, NeighbourMessage)]
-            self.states[i], velocity[i], msg = step(config, self.states[i], t, positions[i], heard)
+            self.states[i], velocity[i], msg = step(config, self.states[i], t, positions[i], inboxes[i])
             outbox.append(Outgoing(i, None, msg))
             alpha[i] = self.states[i].routing.alpha
             margins[i] = self.states[i].routing.margin

@@ -1,0 +1,160 @@
+"""Link rates learnt on line from what a robot hears (issue 11, item 4).
+
+Every robot broadcasts one neighbour message per round, and its sequence number goes up by one
+per broadcast (:class:`~commsnav.core.control.received.ReceivedMessage`). A receiver ``i``
+that gets sender ``j``'s message ``s`` after ``s0`` knows that ``j``'s ``s - s0 - 1``
+broadcasts in between were lost: every broadcast is a Bernoulli trial of the link ``j -> i``,
+whose success probability is the reception ratio ``R_ji`` of paper eq. 1.
+
+Estimate (a Beta update per link with exponential forgetting, docs/control.md):
+
+* observations: forgotten counts ``h_j`` (broadcasts heard) and ``m_j`` (missed), each
+  multiplied by the forgetting factor ``lambda = 1 - 1/M`` per broadcast of ``j``, so they
+  hold about the last ``M`` broadcasts (``M`` = the memory, ``controller.rate_memory``
+  seconds times ``controller.rate_hz``); in steady state ``h_j + m_j -> M``;
+* prior: the channel model's expected reception ratio ``Rbar_ij`` at the robots' current
+  positions (what the controller used before, ``controller.rates: model``), with the weight of
+  ``w`` broadcasts (``controller.rate_prior`` memories, default 1: ``w = M``, so the model and
+  the observations weigh equally once the memory is full, docs/reproduction.md);
+* posterior mean ``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)``, in ``[0, 1]`` because it is
+  a convex combination of the model's ratio and the observed share. With ``w = M`` and a link
+  that the world makes ``p`` where the model says ``Rbar``, it tends to ``(Rbar + p) / 2``;
+  with ``rate_prior: 0`` to ``p`` itself (the windowed reception ratio).
+
+The links are reciprocal (the channel model is): what ``i`` hears from ``j`` is its estimate
+of ``R_ij`` and ``R_ji`` alike. A sender silent for longer than :data:`RESET_MEMORIES`
+memories, or one whose counter jumps that far (a restart), starts again from the prior.
+Silence is counted exactly when the next message arrives (its gap); until then every round
+without a message from ``j`` counts as one missed broadcast in the estimate (robots broadcast
+once a round at the same ``rate_hz``), so a link that goes quiet loses its rate at once
+instead of keeping its last value until the next message.
+
+What moves with the robot between broadcasts is the model: the communication obstacle (eq. 7)
+needs ``grad R_ij``, and the estimator gives a level, not a slope. The gradient used is the
+model's times ``R_ij / Rbar_ij``: the estimate times the model's log-derivative ``grad log
+Rbar``, i.e. the world is taken to scale the model's rate by the learnt factor near the robot.
+
+RSSI (the real radio, :class:`ReceivedMessage` ``rssi_dbm``) is not used by this estimator:
+the radio's ``AT DB`` answer is the power of the last packet only, and the simulator's is the
+mean link power without measurement noise (it would hand the robot the world's truth).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from commsnav.core.arrays import FloatArray, IntArray
+from commsnav.core.control.codec import seq_delta
+from commsnav.core.control.messages import NeighbourMessage
+from commsnav.core.control.received import ReceivedMessage
+
+RESET_MEMORIES = 3.0  # a gap of this many memories: 95 % forgotten, start again from the prior
+RATE_FLOOR = 1.0e-3  # model rates below this scale no gradient (the routing's link_min)
+
+
+@dataclass(frozen=True)
+class LearningParams:
+    """How a robot learns its link rates (``controller.rate_memory``, ``rate_prior``).
+
+    Attributes:
+        memory: ``M``, the broadcasts the estimator remembers (>= 1).
+        prior_weight: ``w``, the model's weight in broadcasts (>= 0).
+    """
+
+    memory: float
+    prior_weight: float
+
+    @classmethod
+    def from_mission(cls, memory_s: float, rate_hz: float, prior_memories: float) -> LearningParams:
+        """From the mission's seconds of memory, its round rate and the prior in memories."""
+        m = max(1.0, memory_s * rate_hz)
+        return cls(m, prior_memories * m)
+
+    @property
+    def forgetting(self) -> float:
+        """``lambda = 1 - 1/M`` per broadcast."""
+        return 1.0 - 1.0 / self.memory
+
+
+@dataclass(frozen=True)
+class LinkCounts:
+    """What a robot has heard of every other robot's broadcasts.
+
+    Attributes:
+        heard: (N,) forgotten count of broadcasts received, per sender.
+        missed: (N,) forgotten count of broadcasts missed, per sender.
+        newest: (N,) the newest sequence number received, -1 before the first.
+        silent: (N,) rounds since that message (0 in the round it arrived).
+    """
+
+    heard: FloatArray
+    missed: FloatArray
+    newest: IntArray
+    silent: IntArray
+
+
+def start_counts(n: int) -> LinkCounts:
+    """Nothing heard yet."""
+    return LinkCounts(np.zeros(n), np.zeros(n), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64))
+
+
+def observe(counts: LinkCounts, inbox: Sequence[ReceivedMessage], params: LearningParams) -> LinkCounts:
+    """Count the round's neighbour messages and the broadcasts their sequence numbers skipped.
+
+    Called once a round (with an empty inbox too: it counts the round's silence).
+    """
+    heard, missed, newest = counts.heard.copy(), counts.missed.copy(), counts.newest.copy()
+    silent = counts.silent + 1
+    lam = params.forgetting
+    records = sorted(
+        ((r.message.sender, r.seq) for r in inbox if isinstance(r.message, NeighbourMessage)),
+        key=lambda pair: (pair[0], seq_delta(pair[1], int(newest[pair[0]]))),
+    )
+    for j, seq in records:
+        gap = seq_delta(seq, int(newest[j])) - 1 if newest[j] >= 0 else 0
+        if gap < 0:
+            continue  # a duplicate or an older message
+        if gap > RESET_MEMORIES * params.memory:
+            heard[j], missed[j], gap = 0.0, 0.0, 0
+        decay = lam**gap
+        missed[j] = missed[j] * decay + (1.0 - decay) / (1.0 - lam)  # gap misses (lam < 1)
+        heard[j] *= decay
+        heard[j] = lam * heard[j] + 1.0
+        missed[j] = lam * missed[j]
+        newest[j] = seq
+        silent[j] = 0
+    return LinkCounts(heard, missed, newest, silent)
+
+
+def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: LearningParams) -> FloatArray:
+    """``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)`` for the ``senders``, given the model's rates."""
+    prior = np.clip(np.asarray(model, dtype=np.float64), 0.0, 1.0)
+    lam = params.forgetting
+    quiet = np.where(counts.newest[senders] >= 0, counts.silent[senders], 0)  # rounds of silence
+    decay = lam ** np.minimum(quiet, RESET_MEMORIES * params.memory)
+    h = counts.heard[senders] * decay
+    m = counts.missed[senders] * decay + (1.0 - decay) / (1.0 - lam)
+    total = params.prior_weight + h + m
+    safe = np.where(total > 0.0, total, 1.0)
+    est = np.where(total > 0.0, (params.prior_weight * prior + h) / safe, prior)
+    return np.asarray(np.clip(est, 0.0, 1.0), dtype=np.float64)
+
+
+def learnt_links(
+    counts: LinkCounts,
+    senders: IntArray,
+    model: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    params: LearningParams,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The model's ``(R_out, R_in, dR_out/dx, dR_in/dx)`` with the rates replaced by the estimate.
+
+    The gradients are the model's scaled by estimate / model (module docstring).
+    """
+    r_out, r_in, g_out, g_in = model
+    est = estimate(counts, r_out, senders, params)
+    scale_out = est / np.maximum(r_out, RATE_FLOOR)
+    scale_in = est / np.maximum(r_in, RATE_FLOOR)
+    return est, est.copy(), g_out * scale_out[:, None], g_in * scale_in[:, None]
