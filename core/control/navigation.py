@@ -28,27 +28,37 @@ beta^2)^(1 + 1/kappa)`` with ``D = beta grad rho - (2/kappa) rho grad beta`` (th
 terms cancel analytically), and the command is ``u = -k grad phi`` saturated at ``v_max``.
 How ``grad phi`` scales fixes ``k``:
 
-* with ``beta``: every obstacle factor is a ``tanh`` that saturates at 1, so in free space
-  ``beta = 1`` and ``grad beta = 0`` whatever the map and the team, and ``||grad phi|| = f(u)
-  / s`` with ``f(u) = 2 u / (u^(2 kappa) + 1)^(1 + 1/kappa)`` depends on the distance ``u =
-  d / s`` to the goal alone, in units of the planner's waypoint step ``s``. The normalisation
+* in free space every obstacle factor (a ``tanh`` that saturates at 1) is 1, so ``beta = 1``
+  and ``grad beta = 0`` whatever the map and the team, and ``||grad phi|| = f(u) / s`` with
+  ``f(u) = 2 u / (u^(2 kappa) + 1)^(1 + 1/kappa)`` depends on the distance ``u = d / s`` to
+  the goal alone, in units of the planner's waypoint step ``s``. The normalisation
   (docs/reproduction.md) ``k = gain * v_max * s / f(1)`` is therefore well defined: gain 1
   commands exactly the top speed at one waypoint step from the waypoint in free space. ``rho``
   is counted in steps because ``rho^kappa`` and ``beta^2`` are added in eq. 8: in metres the
   shape of ``phi`` around one step (where the command is normalised) would change with the
-  step, and a 2 m step would drive at top speed to within centimetres of the goal. Near an
-  obstacle the factor ``beta`` and the balance inside ``D`` shrink the gradient, so the robot
-  slows and, where the attraction and the obstacle's push cancel (``D = 0``: a robot held by
-  its communication obstacle, paper 4.2), stands still instead of chattering;
+  step, and a 2 m step would drive at top speed to within centimetres of the goal;
 * with distance: ``f`` peaks at ``u = (2 kappa + 1)^(-1 / (2 kappa))`` (0.76 steps for kappa
   4) and then vanishes like ``u^-(2 kappa + 1)`` (``phi -> 1``): with one constant ``k`` a
   robot two steps from its goal would crawl and the distributed baseline, whose only goal is
   tens of metres away, would not move at all, deciding its claim (3.2) by a scale rather
-  than by local minima.
-  So beyond one step the gain grows as ``k(u) = gain * v_max * s / f(u)``, which keeps the
-  free-space command at top speed; within one step (where the curator keeps a hybrid robot)
-  ``k`` is the constant above, the literal eq. 9. A positive scalar gain does not change
-  the flow's direction, its equilibria or the descent of ``phi``: obstacles stay repelling.
+  than by local minima. So beyond one step the gain grows as ``k(u) = gain * v_max * s /
+  f(u)``, which keeps the free-space command at top speed; within one step (where the
+  curator keeps a hybrid robot) ``k`` is the constant above, the literal eq. 9;
+* with ``beta``: near walls and robots eq. 8 shrinks the gradient's magnitude by ``beta /
+  (rho^kappa + beta^2)^(1 + 1/kappa)`` against free space, and a corridor is never free space
+  (the walls alone give ``beta`` 0.73 in the median along the sensing robot's path in
+  levine-corner, never above 0.9). With ``k`` constant in ``beta`` the robots fell behind
+  the plan's timing there, and the team's curators drifted apart until the sensing robot's
+  waypoint lay inside a relay's separation (levine-corner, seed 0: goal not reached in
+  200 s). So ``k`` also divides out that factor: ``u = -k_free(u) D / beta``, with
+  ``k_free`` the free-space gain above. What remains is the balance inside ``D / beta =
+  grad rho - (2/kappa) rho grad log beta``: the attraction against the obstacles' push,
+  which grows as a barrier near each boundary. Where they cancel (a robot held by its
+  communication obstacle, paper 4.2) the command is zero and the robot stands still instead
+  of chattering as the old unit-speed command along ``-grad phi`` did.
+
+Every ``k`` above is a positive scalar field times ``-grad phi``: the direction of the flow,
+its equilibria and the descent of ``phi`` are those of eq. 9, and obstacles stay repelling.
 
 Rates: a :class:`RateModel` gives ``R_ij`` and ``R_ji`` and their gradients in ``x_i``.
 The models live in :mod:`commsnav.core.control.rates`: :class:`LinkRates` (what the controller
@@ -244,21 +254,22 @@ def velocity(
     beta, g_beta = _product(squashed)
     s, u = params.step, dist / params.step
     d_x = beta * 2.0 * diff / (s * s) - (2.0 / params.kappa) * u * u * g_beta  # D, per metre
-    return _saturate(-gradient_gain(u, beta, params) * d_x, params.v_max)
+    # eq. 9, u = -k grad phi, with k dividing out beta / den^(1 + 1/kappa) (module docstring)
+    return _saturate(-free_gain(u, params) * d_x / beta, params.v_max)
 
 
-def gradient_gain(u: float, beta: float, params: NavParams) -> float:
-    """``k(u) * beta / (rho^kappa + beta^2)^(1 + 1/kappa)``: what multiplies ``D`` in ``u``.
+def free_gain(u: float, params: NavParams) -> float:
+    """``k(u) / (u^(2 kappa) + 1)^(1 + 1/kappa)``: what multiplies ``D`` in free space.
 
     ``k(u) = gain * v_max * s / f(max(u, 1))`` at ``u`` steps from the goal (eq. 9
-    normalised, module docstring); written as one ratio of the free-space and the actual
-    denominators so that neither overflows.
+    normalised, module docstring); written as one ratio of the two denominators so that
+    neither overflows far from the goal.
     """
     kappa = params.kappa
     ref = max(u, 1.0)
-    free = (ref ** (2.0 * kappa) + 1.0) / (u ** (2.0 * kappa) + beta * beta)
+    ratio = (ref ** (2.0 * kappa) + 1.0) / (u ** (2.0 * kappa) + 1.0)
     gain = params.gain * params.v_max * params.step
-    return float(gain * beta * free ** (1.0 + 1.0 / kappa) / (2.0 * ref))
+    return float(gain * ratio ** (1.0 + 1.0 / kappa) / (2.0 * ref))
 
 
 def _saturate(command: FloatArray, v_max: float) -> FloatArray:

@@ -130,3 +130,21 @@ def test_robots_moved_towards_their_waypoints_and_odometry_matches_the_world(tea
     for rid in mission.ids:
         first = rows(out / rid / "log.csv")[1]
         assert (float(first[3]), float(first[4])) == pytest.approx(tuple(mission.starts[mission.index(rid)]))
+
+
+def test_the_link_estimator_is_fed_from_the_frames_received(team_run):
+    """The one controller learns its link rates on the robot too, from the radio's messages."""
+    mission, _, _, run, _, _ = team_run
+    for rid in mission.ids:
+        agent = run.members[rid].agent
+        learning = agent.config.learning
+        assert learning is not None  # lab-tee leaves controller.rates at its default, learnt
+        links = agent.state.links
+        for j, other in enumerate(mission.ids):
+            if other == rid:
+                continue
+            heard, missed = links.heard[j], links.missed[j]
+            assert heard + missed > 0.8 * learning.memory, (rid, other)  # a full memory of broadcasts
+            assert missed > 0.0  # the air loses 10 % of the frames: the gaps were counted
+            # the radio's own count of the same sequence numbers (its last 50, not forgotten)
+            assert abs(heard / (heard + missed) - agent.radio.heard_ratio(j)) < 0.25, (rid, other)
