@@ -7,10 +7,14 @@ both; the mission is the one place its defaults come from.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+
 from commsnav.core.arrays import FloatArray
+from commsnav.core.channel import LinkBudget
 from commsnav.core.control.controller import ControllerConfig
 from commsnav.core.control.dual_routing import DualParams, local_flows
 from commsnav.core.control.learnt_rates import LearningParams
@@ -61,6 +65,16 @@ class WaypointSchedule:
         return WaypointSchedule(self.times[-1:] * 0.0, self.formations[-1:], self.alphas[-1:])
 
 
+def power_ratio(channel: LinkBudget) -> Callable[[float], float]:
+    """The channel model's reception ratio at a received power in dBm (its noise floor counted)."""
+
+    def ratio(rssi_dbm: float) -> float:
+        snr = 10.0 ** ((rssi_dbm - channel.noise_dbm) / 10.0)
+        return float(channel.mean_at_sinr(np.array([snr]))[0])
+
+    return ratio
+
+
 def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[ControllerConfig]:
     """Every robot's controller configuration from the mission and its waypoints."""
     spec = routing_spec(mission)
@@ -70,7 +84,9 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
     rates = LinkRates(channel.links)
     walls = mission.map.walls
     learning = (
-        LearningParams.from_mission(ctl.rate_memory, ctl.rate_hz, ctl.rate_prior)
+        LearningParams.from_mission(
+            ctl.rate_memory, ctl.rate_hz, ctl.rate_prior, power_ratio(channel) if ctl.rssi_prior else None
+        )
         if ctl.rates == "learnt"
         else None
     )

@@ -6,7 +6,7 @@ that gets sender ``j``'s message ``s`` after ``s0`` knows that ``j``'s ``s - s0 
 broadcasts in between were lost: every broadcast is a Bernoulli trial of the link ``j -> i``,
 whose success probability is the reception ratio ``R_ji`` of paper eq. 1.
 
-Estimate (a Beta update per link with exponential forgetting, docs/control.md):
+Estimate (a Beta update per link with exponential forgetting, docs/missions.md):
 
 * observations: forgotten counts ``h_j`` (broadcasts heard) and ``m_j`` (missed), each
   multiplied by the forgetting factor ``lambda = 1 - 1/M`` per broadcast of ``j``, so they
@@ -34,14 +34,21 @@ needs ``grad R_ij``, and the estimator gives a level, not a slope. The gradient 
 model's times ``R_ij / Rbar_ij``: the estimate times the model's log-derivative ``grad log
 Rbar``, i.e. the world is taken to scale the model's rate by the learnt factor near the robot.
 
-RSSI (the real radio, :class:`ReceivedMessage` ``rssi_dbm``) is not used by this estimator:
-the radio's ``AT DB`` answer is the power of the last packet only, and the simulator's is the
-mean link power without measurement noise (it would hand the robot the world's truth).
+RSSI (``controller.rssi_prior``, off by default): with it, a neighbour message that carries
+its received power (:class:`ReceivedMessage` ``rssi_dbm``; the XBee 802.15.4 firmware reports
+it with every RX64 frame) moves that link's prior from the model's ratio at the positions to
+the model's ratio at the measured power, ``mean_at_sinr(10^((rssi - N0) / 10))``: the power
+says how far the world's path loss departs from the model's (walls, L0), the model says what
+reception that power gives. The counts are fused with it exactly as with the positional prior.
+It is off by default because the rule of docs/reproduction.md makes the prior the model's
+expected ratio, because the simulator reports the link's mean power without measurement
+noise (it would hand the robots the world's truth), and because a radio without per-packet
+RSSI reports its last ``AT DB`` answer, the power of whatever packet came last.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,16 +69,25 @@ class LearningParams:
     Attributes:
         memory: ``M``, the broadcasts the estimator remembers (>= 1).
         prior_weight: ``w``, the model's weight in broadcasts (>= 0).
+        ratio_at_dbm: the model's reception ratio at a received power (dBm), when the prior
+            follows the messages' RSSI (``controller.rssi_prior``); None: it does not.
     """
 
     memory: float
     prior_weight: float
+    ratio_at_dbm: Callable[[float], float] | None = None
 
     @classmethod
-    def from_mission(cls, memory_s: float, rate_hz: float, prior_memories: float) -> LearningParams:
+    def from_mission(
+        cls,
+        memory_s: float,
+        rate_hz: float,
+        prior_memories: float,
+        ratio_at_dbm: Callable[[float], float] | None = None,
+    ) -> LearningParams:
         """From the mission's seconds of memory, its round rate and the prior in memories."""
         m = max(1.0, memory_s * rate_hz)
-        return cls(m, prior_memories * m)
+        return cls(m, prior_memories * m, ratio_at_dbm)
 
     @property
     def forgetting(self) -> float:
@@ -88,17 +104,23 @@ class LinkCounts:
         missed: (N,) forgotten count of broadcasts missed, per sender.
         newest: (N,) the newest sequence number received, -1 before the first.
         silent: (N,) rounds since that message (0 in the round it arrived).
+        power_prior: (N,) the model's ratio at the newest message's RSSI (nan: none, or
+            RSSI not used).
     """
 
     heard: FloatArray
     missed: FloatArray
     newest: IntArray
     silent: IntArray
+    power_prior: FloatArray
 
 
 def start_counts(n: int) -> LinkCounts:
     """Nothing heard yet."""
-    return LinkCounts(np.zeros(n), np.zeros(n), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64))
+    return LinkCounts(
+        np.zeros(n), np.zeros(n), np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64),
+        np.full(n, np.nan),
+    )
 
 
 def observe(counts: LinkCounts, inbox: Sequence[ReceivedMessage], params: LearningParams) -> LinkCounts:
@@ -108,12 +130,13 @@ def observe(counts: LinkCounts, inbox: Sequence[ReceivedMessage], params: Learni
     """
     heard, missed, newest = counts.heard.copy(), counts.missed.copy(), counts.newest.copy()
     silent = counts.silent + 1
+    power = counts.power_prior.copy()
     lam = params.forgetting
     records = sorted(
-        ((r.message.sender, r.seq) for r in inbox if isinstance(r.message, NeighbourMessage)),
-        key=lambda pair: (pair[0], seq_delta(pair[1], int(newest[pair[0]]))),
+        ((r.message.sender, r.seq, r.rssi_dbm) for r in inbox if isinstance(r.message, NeighbourMessage)),
+        key=lambda rec: (rec[0], seq_delta(rec[1], int(newest[rec[0]]))),
     )
-    for j, seq in records:
+    for j, seq, rssi in records:
         gap = seq_delta(seq, int(newest[j])) - 1 if newest[j] >= 0 else 0
         if gap < 0:
             continue  # a duplicate or an older message
@@ -126,12 +149,19 @@ def observe(counts: LinkCounts, inbox: Sequence[ReceivedMessage], params: Learni
         missed[j] = lam * missed[j]
         newest[j] = seq
         silent[j] = 0
-    return LinkCounts(heard, missed, newest, silent)
+        if params.ratio_at_dbm is not None and rssi is not None and np.isfinite(rssi):
+            power[j] = min(1.0, max(0.0, params.ratio_at_dbm(float(rssi))))
+    return LinkCounts(heard, missed, newest, silent, power)
 
 
 def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: LearningParams) -> FloatArray:
-    """``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)`` for the ``senders``, given the model's rates."""
+    """``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)`` for the ``senders``, given the model's rates.
+
+    ``Rbar_ij`` is the model's rate, or its ratio at the last RSSI where that is used.
+    """
     prior = np.clip(np.asarray(model, dtype=np.float64), 0.0, 1.0)
+    measured = counts.power_prior[senders]
+    prior = np.where(np.isfinite(measured), measured, prior)
     lam = params.forgetting
     quiet = np.where(counts.newest[senders] >= 0, counts.silent[senders], 0)  # rounds of silence
     decay = lam ** np.minimum(quiet, RESET_MEMORIES * params.memory)

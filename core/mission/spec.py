@@ -179,6 +179,9 @@ class ControllerSpec(_Strict):
     rate_prior: float = Field(
         default=1.0, ge=0.0, le=100.0, description="Learnt rates: the model's weight, in memories."
     )
+    rssi_prior: bool = Field(
+        default=False, description="Learnt rates: the prior at each message's received power (real radio)."
+    )
 
 
 class TimeTrigger(_Strict):

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from commsnav.core.channel import FinkChannel
+from commsnav.core.control.configs import power_ratio
 from commsnav.core.control.learnt_rates import (
     LearningParams,
     estimate,
@@ -22,9 +23,9 @@ RULE = LearningParams.from_mission(2.0, RATE_HZ, 1.0)  # docs/reproduction.md: 2
 SENDER = np.array([1])
 
 
-def broadcast(seq: int, sender: int = 1) -> ReceivedMessage:
+def broadcast(seq: int, sender: int = 1, rssi: float | None = None) -> ReceivedMessage:
     msg = NeighbourMessage(sender, 0.0, np.zeros(2), np.zeros(1), np.zeros((3, 1)))
-    return ReceivedMessage(msg, seq & 0xFFFF, None, 0.0)
+    return ReceivedMessage(msg, seq & 0xFFFF, rssi, 0.0)
 
 
 def a_link_10_db_weaker_than_its_model() -> tuple[float, float]:
@@ -71,6 +72,21 @@ def test_converges_on_a_link_10_db_weaker_than_the_model():
     assert abs(first[0] - model) < 0.05  # before it has heard anything worth weighing: the model
 
 
+def test_with_rssi_the_prior_is_the_model_at_the_measured_power():
+    """The world's weaker link shows in the received power: the prior moves to the world."""
+    model, world = a_link_10_db_weaker_than_its_model()
+    weak = FinkChannel(l0_dbm=-56.0)
+    rssi = float(weak.received_dbm(np.array([12.0]), np.zeros(1))[0])
+    params = LearningParams.from_mission(2.0, RATE_HZ, 1.0, power_ratio(FinkChannel(l0_dbm=-46.0)))
+    counts = observe(start_counts(3), [broadcast(0, rssi=rssi)], params)
+    est = estimate(counts, np.array([model]), SENDER, params)[0]
+    assert abs(est - world) < 0.05 and model - est > 0.3  # at once, where the counts need memories
+    silent = observe(counts, [broadcast(1)], params)  # a message without RSSI keeps the last one
+    assert silent.power_prior[1] == counts.power_prior[1]
+    without = observe(start_counts(3), [broadcast(0, rssi=rssi)], RULE)  # rssi_prior off
+    assert np.isnan(without.power_prior[1])
+
+
 def test_missed_broadcasts_are_counted_from_the_gaps():
     counts = observe(start_counts(3), [broadcast(10)], RULE)
     counts = observe(counts, [broadcast(14)], RULE)  # 11, 12, 13 missed
@@ -94,16 +110,19 @@ def test_the_gradient_keeps_the_model_direction_scaled_by_the_estimate():
     np.testing.assert_allclose(g_in, g_out)
 
 
-seqs = st.lists(st.lists(st.integers(0, 0xFFFF), max_size=4), max_size=40)
+power = st.one_of(st.none(), st.floats(-150.0, 30.0))
+seqs = st.lists(st.lists(st.tuples(st.integers(0, 0xFFFF), power), max_size=4), max_size=40)
 
 
 @settings(max_examples=200, deadline=None)
-@given(seqs, st.floats(0.0, 1.0), st.floats(0.1, 600.0), st.floats(0.0, 100.0), st.floats(0.1, 100.0))
-def test_the_estimate_never_leaves_0_1(rounds, model, memory_s, prior, rate_hz):
-    params = LearningParams.from_mission(memory_s, rate_hz, prior)
+@given(seqs, st.floats(0.0, 1.0), st.floats(0.1, 600.0), st.floats(0.0, 100.0), st.floats(0.1, 100.0),
+       st.booleans())
+def test_the_estimate_never_leaves_0_1(rounds, model, memory_s, prior, rate_hz, rssi):
+    ratio = power_ratio(FinkChannel()) if rssi else None
+    params = LearningParams.from_mission(memory_s, rate_hz, prior, ratio)
     counts = start_counts(3)
     for batch in rounds:
-        counts = observe(counts, [broadcast(s) for s in batch], params)
+        counts = observe(counts, [broadcast(s, rssi=p) for s, p in batch], params)
         est = estimate(counts, np.array([model]), SENDER, params)
         assert 0.0 <= est[0] <= 1.0
         assert counts.heard[1] >= 0.0 and counts.missed[1] >= 0.0

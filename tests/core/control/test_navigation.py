@@ -21,6 +21,7 @@ from commsnav.core.control.navigation import (
     comm_term_from_state,
     communication_obstacle,
     navigation_function,
+    obstacle_product,
     segment_obstacle,
     velocity,
 )
@@ -249,3 +250,11 @@ def test_a_free_robot_reaches_its_waypoint() -> None:
     goal = np.array([1.0, 0.5])
     xs = simulate(np.zeros(2), goal, 100)
     assert np.linalg.norm(xs[-1] - goal) < 0.05
+
+
+def test_a_corridor_does_not_slow_a_robot_that_drives_along_it() -> None:
+    """Walls 0.8 m either side (beta about 0.5 at the centre): along the corridor, top speed."""
+    walls = [segment_obstacle(np.array([-10.0, y]), np.array([10.0, y])) for y in (-0.8, 0.8)]
+    v = velocity(np.zeros(2), np.array([1.0, 0.0]), np.zeros((0, 2)), P, obstacles=walls)
+    np.testing.assert_allclose(v, [P.v_max, 0.0], atol=1e-9)
+    assert obstacle_product(np.zeros(2), np.zeros((0, 2)), P, walls)[0] < 0.6
