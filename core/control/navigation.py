@@ -141,10 +141,17 @@ class NavParams:
 def communication_obstacle(
     x: FloatArray, others: FloatArray, comm: CommTerm, e: float
 ) -> tuple[float, FloatArray] | None:
-    """Eq. 7 and its gradient in ``x``; None when the robot is constrained by no flow."""
+    """Eq. 7 and its gradient in ``x``; None when the robot is constrained by no flow.
+
+    A robot that hears nobody has every margin 0 (eq. 1): a source's obstacle is then
+    violated with no gradient (it halts, as at a cold start), a relay's is ``e``.
+    """
     constrained = comm.flows.destination != comm.own_index
-    if not constrained.any() or others.shape[0] == 0:
+    if not constrained.any():
         return None
+    if others.shape[0] == 0:
+        alone = np.where(constrained, e - comm.flows.a_min, np.inf)
+        return float(alone.min()), np.zeros(2)
     r_out, r_in, g_out, g_in = comm.rates.rates_and_gradients(x, others)
     margin = r_out @ comm.alpha_out - r_in @ comm.alpha_in
     value = np.where(constrained, margin - comm.flows.a_min + e, np.inf)

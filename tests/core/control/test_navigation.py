@@ -258,3 +258,15 @@ def test_a_corridor_does_not_slow_a_robot_that_drives_along_it() -> None:
     v = velocity(np.zeros(2), np.array([1.0, 0.0]), np.zeros((0, 2)), P, obstacles=walls)
     np.testing.assert_allclose(v, [P.v_max, 0.0], atol=1e-9)
     assert obstacle_product(np.zeros(2), np.zeros((0, 2)), P, walls)[0] < 0.6
+
+
+def test_a_source_that_hears_nobody_halts() -> None:
+    """Eq. 7 with no links: every margin is 0, so a source's obstacle is violated (no direction)."""
+    comm = source_term(np.zeros(0), np.zeros(0))
+    nobody = np.zeros((0, 2))
+    c = communication_obstacle(np.zeros(2), nobody, comm, P.tolerance_e)
+    assert c is not None and c[0] == pytest.approx(P.tolerance_e - 0.5) and not c[1].any()
+    assert not velocity(np.zeros(2), np.array([5.0, 0.0]), nobody, P, comm=comm).any()
+    relay = CommTerm(np.zeros((0, 1)), np.zeros((0, 1)), LocalFlows(np.array([0.0]), np.array([0])), 3, FINK)
+    c = communication_obstacle(np.zeros(2), nobody, relay, P.tolerance_e)
+    assert c is not None and c[0] == pytest.approx(P.tolerance_e)  # a relay may still move
