@@ -13,7 +13,9 @@ alpha into the source and out of the destination of each flow are dropped: flow 
 can be cancelled along a cycle or traced to an originator that may go idle, flow out of a
 destination only loads other nodes, so the optimum is unchanged (the cvxpy oracle keeps them;
 the tests compare). The sparse structure depends only on (n, flows): it is built once per
-:class:`RoutingSolver` and each call only writes the numbers of A.
+:class:`RoutingSolver` and each call only writes the numbers of A. Every solution has its
+circulations cancelled (:mod:`.circulation`: acyclic per flow, the same margins, no larger
+variance), so callers see routes without cycles.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import scipy.sparse as sp
 
 from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.routing import checks as routing_checks
+from commsnav.core.routing.circulation import cancel_circulations
 from commsnav.core.routing.spec import (
     FEAS_TOL,
     SLACK_CAP,
@@ -226,6 +229,7 @@ class RoutingSolver:
         n, k = self.spec.n, len(self.spec.flows)
         alpha = np.zeros((n, n, k))
         alpha[self._ei, self._ej, self._ek] = np.clip(x[: self._nv], 0.0, 1.0)
+        alpha = cancel_circulations(alpha, mean)  # same margins, no more variance (proof there)
         slack = float(x[self._nv])
         a, sd = routing_checks.margins(self.spec, alpha, mean, var)
         lam = np.where(self._cone_row >= 0, zd[np.maximum(self._cone_row, 0)], np.nan)
