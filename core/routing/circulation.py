@@ -70,28 +70,35 @@ def cancel_circulations(alpha: FloatArray, mean: FloatArray) -> FloatArray:
         mean: (N, N) expected link rates R_ij.
 
     Returns:
-        A new (N, N, K) routing, acyclic per flow on the links with alpha R > 0, with the same
-        mean margins (eq. 1), no larger standard deviations and no larger airtime shares.
+        A new (N, N, K) routing, acyclic per flow on the links with alpha > 0 and R > 0, with
+        the same mean margins (eq. 1), no larger standard deviations and no larger airtime
+        shares.
     """
     out = np.array(alpha, dtype=np.float64, copy=True)
     rate = np.asarray(mean, dtype=np.float64)
+    rate_l = rate.tolist()
     for k in range(out.shape[2]):
-        col = out[:, :, k]
+        col = out[:, :, k]  # a view: written in place
         col[(rate == 0.0) & (col > 0.0)] = 0.0  # a link with no expected rate carries nothing
-        flow = np.where(rate > 0.0, col * rate, 0.0)
-        np.fill_diagonal(flow, 0.0)
-        _cancel_flow(flow.tolist(), col, rate.tolist())
+        live = (col > 0.0) & (rate > 0.0)
+        np.fill_diagonal(live, False)
+        if not live.any():
+            continue
+        air = col.tolist()
+        if _cancel_flow(np.where(live, col * rate, 0.0).tolist(), air, live.tolist(), rate_l):
+            col[:] = air
     return out
 
 
-def _cancel_flow(f: list[list[float]], alpha: FloatArray, rate: list[list[float]]) -> int:
-    """Cancel every cycle of one flow in place (f: rate per link, alpha: its airtime).
+def _cancel_flow(f: list[list[float]], air: list[list[float]], live: list[list[bool]],
+                 rate: list[list[float]]) -> int:
+    """Cancel every cycle of one flow in place (f: rate per link, air: its airtime alpha).
 
     Returns:
         The number of cycles cancelled.
     """
     n = len(f)
-    adj = [[j for j in range(n) if f[i][j] > 0.0] for i in range(n)]
+    adj = [[j for j in range(n) if live[i][j]] for i in range(n)]
     state = [0] * n  # 0 open, 1 on the stack, 2 finished (nothing cyclic reachable)
     ptr = [0] * n  # next entry of adj[i] to look at
     cancelled = 0
@@ -103,7 +110,7 @@ def _cancel_flow(f: list[list[float]], alpha: FloatArray, rate: list[list[float]
         while stack:
             i = stack[-1]
             row, p = adj[i], ptr[i]
-            while p < len(row) and (f[i][row[p]] <= 0.0 or state[row[p]] == 2):
+            while p < len(row) and (air[i][row[p]] <= 0.0 or state[row[p]] == 2):
                 p += 1
             ptr[i] = p
             if p == len(row):
@@ -116,7 +123,7 @@ def _cancel_flow(f: list[list[float]], alpha: FloatArray, rate: list[list[float]
                 stack.append(j)
                 continue
             cycle = stack[stack.index(j):]  # j -> ... -> i, closed by the link i -> j
-            first = _cancel_cycle(f, alpha, rate, cycle)
+            first = _cancel_cycle(f, air, rate, cycle)
             for node in cycle[first + 1:]:
                 state[node] = 0
             del stack[len(stack) - len(cycle) + first + 1:]
@@ -124,7 +131,7 @@ def _cancel_flow(f: list[list[float]], alpha: FloatArray, rate: list[list[float]
     return cancelled
 
 
-def _cancel_cycle(f: list[list[float]], alpha: FloatArray, rate: list[list[float]],
+def _cancel_cycle(f: list[list[float]], air: list[list[float]], rate: list[list[float]],
                   cycle: list[int]) -> int:
     """Lower the flow along ``cycle`` by its minimum; the position of the first zeroed link."""
     links = list(zip(cycle, cycle[1:] + cycle[:1], strict=True))
@@ -132,11 +139,8 @@ def _cancel_cycle(f: list[list[float]], alpha: FloatArray, rate: list[list[float
     first = -1
     for t, (a, b) in enumerate(links):
         rest = f[a][b] - delta
-        if rest <= 0.0:
-            f[a][b] = 0.0
-            alpha[a, b] = 0.0
-            first = t if first < 0 else first
-        else:
-            f[a][b] = rest
-            alpha[a, b] = max(float(alpha[a, b]) - delta / rate[a][b], 0.0)
+        left = max(air[a][b] - delta / rate[a][b], 0.0) if rest > 0.0 else 0.0
+        f[a][b], air[a][b] = (rest, left) if left > 0.0 else (0.0, 0.0)
+        if left <= 0.0 and first < 0:
+            first = t
     return first

@@ -4,7 +4,8 @@ Deliberately independent of :mod:`.solver`'s index structure: every ordered pair
 i != j of every flow is a variable (including the flows into a source and out of a destination
 that the hot path drops), written as (N, N) matrices with the equations of paper section 3.1.
 :func:`solve_cvxpy` rebuilds the problem every call; :class:`DppRoutingSolver` compiles it once
-with Parameters (DPP: z sqrt(var) is passed as one Parameter, field notes section 2).
+with Parameters (DPP: z sqrt(var) is passed as one Parameter, field notes section 2);
+:func:`violation` evaluates the statement's constraints at a routing found elsewhere.
 """
 
 from __future__ import annotations
@@ -123,6 +124,34 @@ def solve_cvxpy(spec: RoutingSpec, mean: FloatArray, var: FloatArray, margin: fl
     if data is None:
         return failed_result(spec, RoutingOutcome.INVALID_INPUT)
     return _Statement(spec, data[0], data[1]).run(np.asarray(mean), np.asarray(var), margin)
+
+
+def violation(spec: RoutingSpec, mean: FloatArray, var: FloatArray, alpha: FloatArray,
+              slack: float) -> float:
+    """The largest violation of any constraint of the cvxpy statement at the point (alpha, s).
+
+    Checks a routing found by any other code against the literal statement (eq. 1, 2, 5, the
+    receive share, s <= ``SLACK_CAP``, no self loops): cvxpy evaluates each constraint at the
+    given values. alpha < 0 is refused by the nonneg variables (ValueError).
+
+    Args:
+        spec: team size, flows, confidence.
+        mean: (N, N) expected rates.
+        var: (N, N) variances.
+        alpha: (N, N, K) the routing to check.
+        slack: the s claimed for it.
+
+    Returns:
+        max over the constraints of their violation (0 when every one holds); inf on bad input.
+    """
+    data = _inputs(spec, mean, var)
+    if data is None:
+        return math.inf
+    stmt = _Statement(spec, data[0], data[1])
+    for k, al in enumerate(stmt.alpha):
+        al.value = np.asarray(alpha[:, :, k], dtype=np.float64)
+    stmt.s.value = float(slack)
+    return max(float(np.max(np.atleast_1d(con.violation()))) for con in stmt.problem.constraints)
 
 
 class DppRoutingSolver:

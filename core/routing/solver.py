@@ -77,7 +77,7 @@ class RoutingSolver:
     """
 
     def __init__(self, spec: RoutingSpec, *, max_iter: int = 100, persistent: bool = True,
-                 warm: bool = True) -> None:
+                 warm: bool = True, cancel_cycles: bool = True) -> None:
         """Build the sparse structure of the SOCP for ``spec``.
 
         Args:
@@ -87,11 +87,14 @@ class RoutingSolver:
                 otherwise build a fresh solver every call.
             warm: let :meth:`feasible` re-certify a formation with the link proportions of
                 the last SOCP solution (exact, and cheap for nearby formations).
+            cancel_cycles: cancel the circulations of every solution
+                (:func:`.circulation.cancel_circulations`); off only to compare with the raw
+                solver output (tests, ``bench/routing.py``).
         """
         self.spec = spec
         self.stats = RoutingStats()
         self._z = spec.z
-        self._persistent, self._warm = persistent, warm
+        self._persistent, self._warm, self._cancel = persistent, warm, cancel_cycles
         self._build_structure()
         self._checks = routing_checks.CheckStructure(spec, SLACK_CAP)
         self._settings = clarabel.DefaultSettings()
@@ -229,7 +232,8 @@ class RoutingSolver:
         n, k = self.spec.n, len(self.spec.flows)
         alpha = np.zeros((n, n, k))
         alpha[self._ei, self._ej, self._ek] = np.clip(x[: self._nv], 0.0, 1.0)
-        alpha = cancel_circulations(alpha, mean)  # same margins, no more variance (proof there)
+        if self._cancel:
+            alpha = cancel_circulations(alpha, mean)  # same margins, no more variance (proof there)
         slack = float(x[self._nv])
         a, sd = routing_checks.margins(self.spec, alpha, mean, var)
         lam = np.where(self._cone_row >= 0, zd[np.maximum(self._cone_row, 0)], np.nan)
