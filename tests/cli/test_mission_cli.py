@@ -39,3 +39,21 @@ def test_unknown_mission_name_suggests(run_cli):
     result = run_cli("validate", "levine-cornr")
     assert result.code == 2
     assert "did you mean 'levine-corner'" in result.err
+
+
+def test_validate_shows_routes_without_circulations(run_cli):
+    # the dense start formation: the raw SOCP optimum sends data support1 <-> support2
+    # (tests/core/test_routing_circulation.py); the routes shown must not go round
+    result = run_cli("validate", "levine-corner", "--json")
+    assert result.code == 0, result.err
+    for flow in json.loads(result.out)["start_routing"]["flows"]:
+        links = {(r["from"], r["to"]) for r in flow["routes"]}
+        assert links, flow
+        assert not {(b, a) for a, b in links} & links, flow  # no two-way link
+        order: list[str] = []  # and no longer cycle: the links admit a topological order
+        pending = set(links)
+        while pending:
+            heads = {a for a, _ in pending} - {b for _, b in pending}
+            assert heads, f"cycle among {pending}"
+            order += sorted(heads)
+            pending = {(a, b) for a, b in pending if a not in heads}
