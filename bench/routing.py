@@ -10,11 +10,16 @@ Sections:
      motion segments as a motion validator does; cut bound / warm plan / tree / SOCP counts.
   3. 20 robots / 3 flows.
   4. Cost vs N (1 flow, random box formations): solve and feasible() medians, decided shares.
+  5. Circulation cancelling (core/routing/circulation.py): microseconds per call against the
+     solve, the share of raw solutions with a cycle (of any alpha > 0, and of the routes
+     validate shows), the largest margin change and standard deviation change, for random
+     box formations of N robots and the bundled missions' start formations; and section 2's
+     feasible() with cancelling off / on (warm-plan share, time per check, interleaved).
 
 Channel: Fink M1 (L0 -53 dBm, n 2.52, N0 -70 dBm) with the saturating (0.2 d / (6 + d))^2
 variance; a_min 0.3, confidence 0.8 unless stated.
 
-Run:  .venv/bin/python bench/routing.py [--seed 0]
+Run:  .venv/bin/python bench/routing.py [--seed 0] [--only 5]
 """
 
 from __future__ import annotations
@@ -26,8 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from commsnav.cli.routing_view import ROUTE_THRESHOLD
 from commsnav.core.channel import FinkChannel
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.team import routing_spec
 from commsnav.core.routing import Flow, RoutingResult, RoutingSolver, RoutingSpec
+from commsnav.core.routing.checks import margins
+from commsnav.core.routing.circulation import cancel_circulations
 from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
 
 CHANNEL = FinkChannel(variance="saturating")
@@ -159,16 +169,92 @@ def section_scaling(rng: np.random.Generator) -> None:
               f"{st['solves'] / k:>7.0%}{np.mean(outs):>10.2f}")
 
 
+def _has_cycle(used: np.ndarray) -> bool:
+    a = used.astype(np.int64)
+    power = np.eye(a.shape[0], dtype=np.int64)
+    for _ in range(a.shape[0]):
+        power = np.minimum(power @ a, 1)
+        if np.trace(power) > 0:
+            return True
+    return False
+
+
+def _cancel_row(name: str, spec: RoutingSpec, mats: Mats) -> None:
+    """One row of section 5: raw solves, then cancel_circulations timed on each raw alpha."""
+    raw = RoutingSolver(spec, cancel_cycles=False)
+    solve_t, cancel_t, cyclic, shown, d_mean, d_sd = [], [], 0, 0, 0.0, -np.inf
+    for m, v in mats:
+        t0 = time.perf_counter()
+        res = raw.solve(m, v)
+        t1 = time.perf_counter()
+        clean = cancel_circulations(res.alpha, m)
+        t2 = time.perf_counter()
+        solve_t.append(t1 - t0)
+        cancel_t.append(t2 - t1)
+        live = (res.alpha > 0) & (m[:, :, None] > 0)
+        cyclic += any(_has_cycle(live[:, :, k]) for k in range(live.shape[2]))
+        routes = (res.alpha > ROUTE_THRESHOLD) & (m[:, :, None] > 0)
+        shown += any(_has_cycle(routes[:, :, k]) for k in range(routes.shape[2]))
+        a0, sd0 = margins(spec, res.alpha, m, v)
+        a1, sd1 = margins(spec, clean, m, v)
+        d_mean = max(d_mean, float(np.abs(a1 - a0).max()))
+        d_sd = max(d_sd, float((sd1 - sd0).max()))
+    s_ms, c_us = 1e3 * np.median(solve_t), 1e6 * np.median(cancel_t)
+    print(f"{name:<34}{len(mats):>6}{s_ms:>10.3f}{c_us:>11.1f}{1e6 * max(cancel_t):>10.1f}"
+          f"{1e-1 * c_us / s_ms:>8.1f}%{cyclic / len(mats):>8.0%}{shown / len(mats):>8.0%}"
+          f"{d_mean:>11.1e}{d_sd:>11.1e}")
+
+
+def section_circulation(rng: np.random.Generator) -> None:
+    print("## 5. circulation cancelling: cost per solve and what it changes")
+    print(f"{'formations':<34}{'count':>6}{'solve ms':>10}{'cancel us':>11}{'max us':>10}"
+          f"{'ratio':>9}{'cyclic':>8}{'shown':>8}{'max|da|':>11}{'max dsd':>11}")
+    print(f"(cyclic: raw solutions with a cycle of alpha > 0; shown: with a cycle of routes "
+          f"alpha > {ROUTE_THRESHOLD}, as validate draws them)")
+    for n in (3, 5, 8, 12, 20):
+        spec = RoutingSpec(n, (Flow(0, n - 1, 0.3),), 0.8)
+        _cancel_row(f"box N={n}, 1 flow", spec, box(rng, n, 100 if n <= 8 else 30))
+    spec = RoutingSpec(20, (Flow(0, 19, 0.3), Flow(1, 18, 0.2), Flow(2, 17, 0.2)), 0.8)
+    _cancel_row("box N=20, 3 flows", spec, box(rng, 20, 15))
+    for name in ("levine-corner", "office-two-scouts", "lab-tee"):
+        mission = load_mission(name)
+        jitter = [mission.starts + rng.normal(0.0, 0.3, mission.starts.shape) for _ in range(30)]
+        mats = [mission.channel().matrices(p) for p in [mission.starts, *jitter]]
+        _cancel_row(f"{name} start (+-0.3 m)", routing_spec(mission), mats)
+    spec = RoutingSpec(5, (Flow(0, 4, 0.3),), 0.8)
+    mats = corridor_segments(rng, 150)
+    solvers = [RoutingSolver(spec, cancel_cycles=False), RoutingSolver(spec)]
+    verdicts: list[list[bool]] = [[], []]
+    times: list[list[float]] = [[], []]
+    for p, (m, v) in enumerate(mats):  # interleaved, alternating who goes first (load drifts)
+        for side in ((0, 1) if p % 2 == 0 else (1, 0)):
+            t0 = time.perf_counter()
+            verdicts[side].append(solvers[side].feasible(m, v, 0.02))
+            times[side].append(time.perf_counter() - t0)
+    assert verdicts[0] == verdicts[1], "cancelling changed a feasibility verdict"
+    st = [sv.stats.as_dict() for sv in solvers]
+    n = len(mats)
+    print(f"section 2's {n} corridor points, feasible() cancelling off -> on: "
+          f"warm plan {st[0]['warm_acceptances'] / n:.0%} -> {st[1]['warm_acceptances'] / n:.0%}, "
+          f"SOCP {st[0]['solves'] / n:.0%} -> {st[1]['solves'] / n:.0%}, mean "
+          f"{1e3 * np.mean(times[0]):.3f} -> {1e3 * np.mean(times[1]):.3f} ms per check "
+          f"(ratio {np.mean(times[1]) / np.mean(times[0]):.2f}); verdicts identical\n")
+
+
+SECTIONS = {1: section_small, 2: section_planner, 3: section_large, 4: section_scaling,
+            5: section_circulation}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--only", type=int, choices=sorted(SECTIONS), help="run one section")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
-    section_small(rng)
-    section_planner(rng)
-    section_large(rng)
-    section_scaling(rng)
+    for number, section in SECTIONS.items():
+        if args.only in (None, number):
+            section(rng)
     print(f"\n(total {time.perf_counter() - t0:.0f} s)")
 
 

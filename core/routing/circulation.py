@@ -75,30 +75,42 @@ def cancel_circulations(alpha: FloatArray, mean: FloatArray) -> FloatArray:
         shares.
     """
     out = np.array(alpha, dtype=np.float64, copy=True)
-    rate = np.asarray(mean, dtype=np.float64)
-    rate_l = rate.tolist()
+    rate: list[list[float]] = np.asarray(mean, dtype=np.float64).tolist()
+    n = out.shape[0]
     for k in range(out.shape[2]):
-        col = out[:, :, k]  # a view: written in place
-        col[(rate == 0.0) & (col > 0.0)] = 0.0  # a link with no expected rate carries nothing
-        live = (col > 0.0) & (rate > 0.0)
-        np.fill_diagonal(live, False)
-        if not live.any():
-            continue
-        air = col.tolist()
-        if _cancel_flow(np.where(live, col * rate, 0.0).tolist(), air, live.tolist(), rate_l):
-            col[:] = air
+        air: list[list[float]] = out[:, :, k].tolist()
+        f = [[0.0] * n for _ in range(n)]  # rate of the flow per link, alpha R
+        adj: list[list[int]] = [[] for _ in range(n)]
+        changed = False
+        for i in range(n):
+            ai, ri, fi, adj_i = air[i], rate[i], f[i], adj[i]
+            for j in range(n):
+                if ai[j] > 0.0 and j != i:
+                    if ri[j] > 0.0:
+                        adj_i.append(j)
+                        fi[j] = ai[j] * ri[j]
+                    elif ri[j] == 0.0:  # a link with no expected rate carries nothing
+                        ai[j] = 0.0
+                        changed = True
+        if _cancel_flow(f, air, adj, rate) or changed:
+            out[:, :, k] = air
     return out
 
 
-def _cancel_flow(f: list[list[float]], air: list[list[float]], live: list[list[bool]],
+def _cancel_flow(f: list[list[float]], air: list[list[float]], adj: list[list[int]],
                  rate: list[list[float]]) -> int:
     """Cancel every cycle of one flow in place (f: rate per link, air: its airtime alpha).
+
+    Args:
+        f: (N, N) rate of the flow per link (alpha R).
+        air: (N, N) airtime alpha of the flow per link.
+        adj: per node, the heads of its links with alpha > 0 and R > 0.
+        rate: (N, N) expected rates R.
 
     Returns:
         The number of cycles cancelled.
     """
     n = len(f)
-    adj = [[j for j in range(n) if live[i][j]] for i in range(n)]
     state = [0] * n  # 0 open, 1 on the stack, 2 finished (nothing cyclic reachable)
     ptr = [0] * n  # next entry of adj[i] to look at
     cancelled = 0
