@@ -25,20 +25,26 @@ Run:  .venv/bin/python bench/routing.py [--seed 0] [--only 5]
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from commsnav.cli.routing_view import ROUTE_THRESHOLD
-from commsnav.core.channel import FinkChannel
-from commsnav.core.mission.loader import load_mission
-from commsnav.core.mission.team import routing_spec
-from commsnav.core.routing import Flow, RoutingResult, RoutingSolver, RoutingSpec
-from commsnav.core.routing.checks import margins
-from commsnav.core.routing.circulation import cancel_circulations
-from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from cycles import cyclic_flows  # noqa: E402  (the tests' independent acyclicity check)
+
+from commsnav.cli.routing_view import ROUTE_THRESHOLD  # noqa: E402
+from commsnav.core.channel import FinkChannel  # noqa: E402
+from commsnav.core.mission.loader import load_mission  # noqa: E402
+from commsnav.core.mission.team import routing_spec  # noqa: E402
+from commsnav.core.routing import Flow, RoutingResult, RoutingSolver, RoutingSpec  # noqa: E402
+from commsnav.core.routing.checks import margins  # noqa: E402
+from commsnav.core.routing.circulation import cancel_circulations  # noqa: E402
+from commsnav.core.routing.oracle import DppRoutingSolver, solve_cvxpy  # noqa: E402
 
 CHANNEL = FinkChannel(variance="saturating")
 Mats = list[tuple[np.ndarray, np.ndarray]]
@@ -169,16 +175,6 @@ def section_scaling(rng: np.random.Generator) -> None:
               f"{st['solves'] / k:>7.0%}{np.mean(outs):>10.2f}")
 
 
-def _has_cycle(used: np.ndarray) -> bool:
-    a = used.astype(np.int64)
-    power = np.eye(a.shape[0], dtype=np.int64)
-    for _ in range(a.shape[0]):
-        power = np.minimum(power @ a, 1)
-        if np.trace(power) > 0:
-            return True
-    return False
-
-
 def _cancel_row(name: str, spec: RoutingSpec, mats: Mats) -> None:
     """One row of section 5: raw solves, then cancel_circulations timed on each raw alpha."""
     raw = RoutingSolver(spec, cancel_cycles=False)
@@ -191,10 +187,8 @@ def _cancel_row(name: str, spec: RoutingSpec, mats: Mats) -> None:
         t2 = time.perf_counter()
         solve_t.append(t1 - t0)
         cancel_t.append(t2 - t1)
-        live = (res.alpha > 0) & (m[:, :, None] > 0)
-        cyclic += any(_has_cycle(live[:, :, k]) for k in range(live.shape[2]))
-        routes = (res.alpha > ROUTE_THRESHOLD) & (m[:, :, None] > 0)
-        shown += any(_has_cycle(routes[:, :, k]) for k in range(routes.shape[2]))
+        cyclic += bool(cyclic_flows(res.alpha, m))
+        shown += bool(cyclic_flows(res.alpha, m, ROUTE_THRESHOLD))
         a0, sd0 = margins(spec, res.alpha, m, v)
         a1, sd1 = margins(spec, clean, m, v)
         d_mean = max(d_mean, float(np.abs(a1 - a0).max()))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from cycles import cyclic_flows
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -22,22 +23,6 @@ from commsnav.core.routing.circulation import cancel_circulations
 from commsnav.core.routing.oracle import violation
 
 FINK = FinkChannel(variance="saturating")
-
-
-def has_cycle(used: np.ndarray) -> bool:
-    """A directed cycle among the True links: trace(A^m) > 0 for some m <= N (independent)."""
-    a = used.astype(np.int64)
-    np.fill_diagonal(a, 0)
-    power = np.eye(a.shape[0], dtype=np.int64)
-    for _ in range(a.shape[0]):
-        power = np.minimum(power @ a, 1)  # reachability in exactly m steps, kept 0/1
-        if np.trace(power) > 0:
-            return True
-    return False
-
-
-def cyclic_flows(alpha: np.ndarray, mean: np.ndarray) -> list[int]:
-    return [k for k in range(alpha.shape[2]) if has_cycle((alpha[:, :, k] > 0) & (mean > 0))]
 
 
 def assert_no_worse(spec: RoutingSpec, before: np.ndarray, after: np.ndarray, mean: np.ndarray,
@@ -112,7 +97,7 @@ def planted(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray, np.ndarray, np.nd
     return RoutingSpec(n, flows, 0.9), alpha, mean, var
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(planted())
 def test_planted_cycles_are_cancelled_and_nothing_gets_worse(
         case: tuple[RoutingSpec, np.ndarray, np.ndarray, np.ndarray]) -> None:

@@ -150,3 +150,21 @@ def test_planning_prints_nothing_and_leaks_nothing(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout == ""
     assert "leaked" not in done.stderr and "Error" not in done.stderr
+
+
+def test_plan_routes_have_no_circulation(corner, corner_plan):
+    # every waypoint's routing comes from RoutingSolver, which cancels circulations; the
+    # cleaned routing still meets the literal cvxpy statement with the plan's slack
+    from cycles import cyclic_flows
+
+    from commsnav.core.mission.team import routing_spec
+    from commsnav.core.routing.oracle import violation
+
+    forms, alpha, slack = corner_plan.formations_array(), corner_plan.alpha_array(), corner_plan.slack
+    channel, spec = corner.channel(), routing_spec(corner)
+    picks = set(np.linspace(0, len(forms) - 1, 6).round().astype(int).tolist())
+    for w in range(len(forms)):
+        mean, var = channel.matrices(forms[w])
+        assert cyclic_flows(alpha[w], mean) == [], w
+        if w in picks:
+            assert violation(spec, mean, var, alpha[w], slack[w]) <= 1e-6, w
