@@ -51,8 +51,13 @@ to alpha = 0.
 **Algorithm.** One depth-first search per flow that cancels a cycle as soon as it meets a
 link back into its stack, then backs up to the tail of the first link it zeroed (the nodes
 above are re-opened; nodes already finished stay finished, since cancelling only removes
-links). For the team sizes of the planner (N <= 10) this is a few tens of microseconds per
-flow; ``bench/routing.py`` measures it against the solve.
+links). An interior-point optimum has a cycle in nearly every flow (most of them of
+airtimes ~1e-8, but 63-100% of the raw solutions of 5-20 random robots have one among the
+routes above 0.01 that ``commsnav validate`` shows), and about one cancellation per two
+links. ``bench/routing.py --only 5`` measures the cost: median 8 / 25 / 75 / 200 / 800 us
+for N = 3 / 5 / 8 / 12 / 20 robots and one flow, 9-14% of a solve up to N = 8 and 4% beyond
+(2026-12-15, the 2-core machine shared with other jobs); the planner's feasible() checks got
+no slower (0.94x), since an acyclic optimum can be re-used as a warm plan more often.
 """
 
 from __future__ import annotations
