@@ -31,6 +31,9 @@ not rejected by the solver) are left untouched and are not part of the cycle gra
    V < -1e-12 and uses max(V, 0) in its cone). Each alpha only decreases and stays >= 0
    (delta <= f_ij, so alpha_ij^k - delta / R_ij >= 0), so each alpha^2 does not grow and no
    term with a non-negative coefficient grows. Every standard deviation is non-increasing.
+   (This is where V >= 0 is needed: :func:`.checks.margins` reports the variance with V as
+   given, so a V the solver tolerates in [-1e-12, 0) could raise a reported variance by at
+   most 1e-12 alpha^2; the cone the SOCP enforces uses max(V, 0) and cannot.)
 3. *Every constraint still holds, with the same s.* Eq. 5 reads
    a_i^k - m_i^k >= z sd_i^k with z = Phi^-1(confidence) > 0 (the spec enforces
    confidence > 1/2) and m_i^k = a_min^k + s at the source, 0 elsewhere: the left side is
