@@ -36,15 +36,18 @@ not rejected by the solver) are left untouched and are not part of the cycle gra
    most 1e-12 alpha^2; the cone the SOCP enforces uses max(V, 0) and cannot.)
 3. *Every constraint still holds, with the same s.* Eq. 5 reads
    a_i^k - m_i^k >= z sd_i^k with z = Phi^-1(confidence) > 0 (the spec enforces
-   confidence > 1/2) and m_i^k = a_min^k + s at the source, 0 elsewhere: the left side is
+   confidence > 1/2) and m_i^k = a_min^k + s at the source, 0 at the relays (s there too
+   with ``RoutingSpec.slack_everywhere``); m does not depend on alpha, so the left side is
    unchanged (1.) and the right side does not grow (2.), so it still holds, and every robust
    margin a - z sd is at least what it was. Eq. 2 (and the receive share) are sums of alpha,
    which do not grow. alpha >= 0 holds by 2. No link is ever raised, so no link the solver
-   fixes to zero (into a source, out of a destination, self loops) becomes positive. The
-   slack s is not a routing variable and is kept, so an optimal solution stays optimal.
+   fixes to zero (out of a destination, self loops, into a source unless
+   ``slack_everywhere``) becomes positive; a cycle through a source is cancelled like any
+   other, since 1. holds at every node. The slack s is not a routing variable and is kept,
+   so an optimal solution stays optimal.
 4. *It terminates acyclic.* Each cancellation sets at least one link to zero and no link
    rises, so there are at most (number of links) cancellations per flow; the search stops
-   only when a depth-first search finds no cycle among the links with f > 0.
+   only when a depth-first search finds no cycle among the links with alpha > 0, R > 0.
 
 In floating point, the unchanged margins of 1. change by rounding only (a few ulp of the
 flows, ~1e-16, far below ``FEAS_TOL`` = 1e-7); 2. and the acyclicity hold exactly, since each

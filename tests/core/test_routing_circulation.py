@@ -117,7 +117,8 @@ def formations(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray]:
         src = draw(st.integers(0, n - 1))
         dst = draw(st.integers(0, n - 2))
         flows.append(Flow(src, dst + 1 if dst >= src else dst, draw(st.floats(0.05, 0.5))))
-    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()))
+    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()),
+                       draw(st.booleans()))  # receive share, slack at every node ([8])
     coord = st.tuples(st.floats(0, 20), st.floats(0, 8))
     pos = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
     gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[np.triu_indices(n, 1)]
