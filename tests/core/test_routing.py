@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings
+from routing_cases import formations
 from scipy.stats import norm
 
 from commsnav.core.channel import FinkChannel
@@ -49,23 +49,6 @@ def check_constraints(spec: RoutingSpec, res: routing.RoutingResult, mean: np.nd
             assert a - need >= z * math.sqrt(v) - tol, (k, i, a, need, v)  # eq. 5
             assert res.margin_mean[i, k] == pytest.approx(a, abs=1e-9)
             assert res.margin_std[i, k] == pytest.approx(math.sqrt(v), abs=1e-9)
-
-
-@st.composite
-def formations(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray]:
-    n = draw(st.integers(3, 6))
-    flows = []
-    for _ in range(draw(st.integers(1, 2))):
-        src = draw(st.integers(0, n - 1))
-        dst = draw(st.integers(0, n - 2))
-        dst = dst + 1 if dst >= src else dst
-        flows.append(Flow(src, dst, draw(st.floats(0.05, 0.6))))
-    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()), draw(st.booleans()))
-    coord = st.tuples(st.floats(0, 30), st.floats(0, 10))
-    pos = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
-    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[np.triu_indices(n, 1)]
-    assume(gaps.min() >= 0.5)  # robots are discs: a formation never puts two at one point
-    return spec, pos
 
 
 _SOLVERS: dict[RoutingSpec, RoutingSolver] = {}

@@ -13,6 +13,7 @@ import pytest
 from cycles import cyclic_flows
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from routing_cases import formations
 
 from commsnav.core.channel import FinkChannel
 from commsnav.core.mission.loader import load_mission
@@ -109,25 +110,8 @@ def test_planted_cycles_are_cancelled_and_nothing_gets_worse(
         assert (out[:, :, k] < alpha[:, :, k]).any()  # a cyclic flow really changed
 
 
-@st.composite
-def formations(draw: st.DrawFn) -> tuple[RoutingSpec, np.ndarray]:
-    n = draw(st.integers(3, 6))
-    flows = []
-    for _ in range(draw(st.integers(1, 2))):
-        src = draw(st.integers(0, n - 1))
-        dst = draw(st.integers(0, n - 2))
-        flows.append(Flow(src, dst + 1 if dst >= src else dst, draw(st.floats(0.05, 0.5))))
-    spec = RoutingSpec(n, tuple(flows), draw(st.floats(0.6, 0.95)), draw(st.booleans()),
-                       draw(st.booleans()))  # receive share, slack at every node ([8])
-    coord = st.tuples(st.floats(0, 20), st.floats(0, 8))
-    pos = np.array(draw(st.lists(coord, min_size=n, max_size=n)))
-    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[np.triu_indices(n, 1)]
-    assume(gaps.min() >= 0.5)
-    return spec, pos
-
-
 @settings(max_examples=40, deadline=None)
-@given(formations())
+@given(formations(width=20.0, depth=8.0))
 def test_solved_formations_keep_their_margins_and_the_oracle_accepts_them(
         case: tuple[RoutingSpec, np.ndarray]) -> None:
     spec, pos = case
