@@ -61,9 +61,10 @@ links). An interior-point optimum has a cycle in nearly every flow (most of them
 airtimes ~1e-8, but 63-100% of the raw solutions of 5-20 random robots have one among the
 routes above 0.01 that ``commsnav validate`` shows), and about one cancellation per two
 links. ``bench/routing.py --only 5`` measures the cost: median 8 / 25 / 75 / 200 / 800 us
-for N = 3 / 5 / 8 / 12 / 20 robots and one flow, 9-14% of a solve up to N = 8 and 4% beyond
-(2026-12-15, the 2-core machine shared with other jobs); the planner's feasible() checks got
-no slower (0.94x), since an acyclic optimum can be re-used as a warm plan more often.
+for N = 3 / 5 / 8 / 12 / 20 robots and one flow, 8-14% of a solve up to N = 8 and 4-8%
+beyond (2026-12-15, the 2-core machine shared with other jobs); the planner's feasible()
+checks on corridor segments cost 0.94x-1.03x (three runs: within the noise), since an
+acyclic optimum can be re-used as a warm plan more often (13% -> 18% of the checks).
 """
 
 from __future__ import annotations
