@@ -63,9 +63,20 @@ class LinkBudget(Protocol):
     ``rate_of(d, w, extra) == mean_at_sinr(10 ** (snr_db(d, w, extra) / 10))``.
     """
 
-    walls: FloatArray
-    wall_weights: FloatArray
-    noise_dbm: float
+    @property
+    def walls(self) -> FloatArray:
+        """(W, 4) wall segments."""
+        ...
+
+    @property
+    def wall_weights(self) -> FloatArray:
+        """(W,) weight of each wall."""
+        ...
+
+    @property
+    def noise_dbm(self) -> float:
+        """Noise floor, dBm."""
+        ...
 
     def rate_of(
         self, distance: FloatArray, walls_crossed: FloatArray, extra_loss_db: FloatArray | float = 0.0
