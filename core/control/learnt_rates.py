@@ -14,12 +14,15 @@ Estimate (a Beta update per link with exponential forgetting, docs/missions.md):
   seconds times ``controller.rate_hz``); in steady state ``h_j + m_j -> M``;
 * prior: the channel model's expected reception ratio ``Rbar_ij`` at the robots' current
   positions (what the controller used before, ``controller.rates: model``), with the weight of
-  ``w`` broadcasts (``controller.rate_prior`` memories, default 1: ``w = M``, so the model and
-  the observations weigh equally once the memory is full, docs/reproduction.md);
-* posterior mean ``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)``, in ``[0, 1]`` because it is
-  a convex combination of the model's ratio and the observed share. With ``w = M`` and a link
-  that the world makes ``p`` where the model says ``Rbar``, it tends to ``(Rbar + p) / 2``;
-  with ``rate_prior: 0`` to ``p`` itself (the windowed reception ratio).
+  ``w`` broadcasts (``controller.rate_prior`` memories, default 1: ``w = M``) when the link is
+  first heard or reset, forgotten like the observations: pseudo-counts as old as the link, so
+  after ``n`` broadcasts they weigh ``w lambda^n = w (1 - (h_j + m_j) / M)`` (docs/reproduction.md;
+  a prior that kept its weight for ever would hold the estimate halfway between the model and
+  the world, however long the robot listens);
+* posterior mean ``R_ij = (w_n Rbar_ij + h_j) / (w_n + h_j + m_j)``, in ``[0, 1]`` because it
+  is a convex combination of the model's ratio and the observed share. It starts at the
+  model's ratio and tends to the world's ``p`` (the windowed reception ratio): after ``k``
+  memories the prior's share is about ``e^-k`` (5 % after 3 memories).
 
 The links are reciprocal (the channel model is): what ``i`` hears from ``j`` is its estimate
 of ``R_ij`` and ``R_ji`` alike. A sender silent for longer than :data:`RESET_MEMORIES`
@@ -161,7 +164,7 @@ def observe(counts: LinkCounts, inbox: Sequence[ReceivedMessage], params: Learni
 
 
 def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: LearningParams) -> FloatArray:
-    """``R_ij = (w Rbar_ij + h_j) / (w + h_j + m_j)`` for the ``senders``, given the model's rates.
+    """``R_ij = (w_n Rbar_ij + h_j) / (w_n + h_j + m_j)`` for the ``senders``, given the model's rates.
 
     ``Rbar_ij`` is the model's rate, or its ratio at the last RSSI where that is used.
     """
@@ -173,9 +176,10 @@ def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: L
     decay = lam ** np.minimum(quiet, RESET_MEMORIES * params.memory)
     h = counts.heard[senders] * decay
     m = counts.missed[senders] * decay + (1.0 - decay) / (1.0 - lam)
-    total = params.prior_weight + h + m
+    w = params.prior_weight * np.clip(1.0 - (h + m) / params.memory, 0.0, 1.0)  # forgotten like them
+    total = w + h + m
     safe = np.where(total > 0.0, total, 1.0)
-    est = np.where(total > 0.0, (params.prior_weight * prior + h) / safe, prior)
+    est = np.where(total > 0.0, (w * prior + h) / safe, prior)
     return np.asarray(np.clip(est, 0.0, 1.0), dtype=np.float64)
 
 

@@ -52,17 +52,17 @@ def test_the_rule_defaults():
 
 
 def test_converges_on_a_link_10_db_weaker_than_the_model():
-    """Within 3 memories (60 rounds at 10 Hz) the estimate holds its posterior mean.
+    """Within 3 memories (60 rounds at 10 Hz) the estimate is the world's reception ratio.
 
-    With the rule's prior (weight = one memory) the model and the observations weigh equally,
-    so the posterior mean is halfway between the model's ratio and the world's; without the
-    prior (``rate_prior: 0``) it is the world's ratio itself.
+    The rule's prior (weight = one memory when the link is first heard) is forgotten like the
+    observations, so after 3 memories it weighs 5 %: with it and without it (``rate_prior: 0``)
+    the estimate settles on the world's ratio, not on the model's.
     """
     model, world = a_link_10_db_weaker_than_its_model()
     assert model - world > 0.3  # the mismatch matters: 0.81 believed, 0.42 true
     rounds, settle = 400, int(3 * RULE.memory)
     for params, target in (
-        (RULE, 0.5 * (model + world)),
+        (RULE, world),
         (LearningParams(RULE.memory, 0.0), world),
     ):
         est = np.array([run(params, model, world, rounds, seed) for seed in range(20)])
