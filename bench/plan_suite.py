@@ -7,7 +7,7 @@ cvxpy oracle), plans each instance with the mission's default time limit (seed 0
 every plan with the independent oracle of the tests (tests/plan_oracle.py: geometry every
 ``resolution`` metres, cvxpy routing at every checked formation), and prints one line per
 instance, then the success rate, the median and 95th-percentile planning time and the median
-SOCP solves per plan, and the failures by class of map. levine-corner is planned in the same
+SOCP solves and waypoints per plan, and the failures by class of map. levine-corner is planned in the same
 process before and after as the baseline (a loaded machine shows in both).
 """
 
@@ -35,13 +35,15 @@ from commsnav.core.planner import plan_mission  # noqa: E402
 
 
 def baseline() -> float:
-    """Median planning time of levine-corner over seeds 0-2."""
+    """Median planning time of levine-corner over seeds 0-2 (printed with each plan's size)."""
     mission = load_mission("levine-corner")
     times = []
     for seed in range(3):
         t0 = time.perf_counter()
-        plan_mission(mission, seed=seed)
+        plan = plan_mission(mission, seed=seed)
         times.append(time.perf_counter() - t0)
+        print(f"  levine-corner seed {seed}: {times[-1]:.2f} s, {len(plan.times)} waypoints, "
+              f"{plan.statistics.routing_solves} SOCPs, {plan.times[-1]:.1f} s schedule")
     return float(np.median(times))
 
 
@@ -56,7 +58,7 @@ def main() -> None:
     args = parser.parse_args()
     before = baseline()
     print(f"levine-corner (baseline, median of 3): {before:.2f} s")
-    times, solves, ok, fails = [], [], 0, Counter()
+    times, solves, counts, ok, fails = [], [], [], 0, Counter()
     total = 0
     with tempfile.TemporaryDirectory() as tmp:
         for k in args.only if args.only is not None else range(args.count):
@@ -85,8 +87,10 @@ def main() -> None:
             ok += 1
             times.append(dt)
             solves.append(plan.statistics.routing_solves)
+            counts.append(len(plan.times))
             print(f"{inst.name:<8} ok   {dt:6.2f} s {kind:<32} {len(mission.mobile)} mobile, "
                   f"{len(mission.spec.flows)} flows, {plan.statistics.routing_solves} SOCPs, "
+                  f"{len(plan.times)} waypoints, "
                   f"{verdict}, deadline stages {plan.statistics.deadline_stages or '-'}")
     after = baseline()
     print(f"levine-corner (baseline again): {after:.2f} s")
@@ -94,7 +98,9 @@ def main() -> None:
     if times:
         print(f"planning time median {np.median(times):.2f} s, p95 {np.percentile(times, 95):.2f} s "
               f"(x{np.median(times) / before:.1f} and x{np.percentile(times, 95) / before:.1f} "
-              f"levine-corner); SOCP solves per plan median {np.median(solves):.0f}")
+              f"levine-corner); SOCP solves per plan median {np.median(solves):.0f} "
+              f"(total {sum(solves)}); waypoints per plan median {np.median(counts):.0f} "
+              f"(total {sum(counts)})")
     for kind, n in fails.most_common():
         print(f"  failed: {kind} x{n}")
 
