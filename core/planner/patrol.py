@@ -19,8 +19,10 @@ patrol task):
    and back to the first run's stations at the lap's end); every piece of the route is
    checked with :meth:`Validity.motion_ok`, exactly as the goal planner's motions, so the
    plan carries the same guarantees (docs/plan-format.md);
-5. waypoints (1 m step, routing at each) of the deployment and of one lap; the lap is
-   repeated for the mission's laps (every lap starts and ends with the same formation).
+5. waypoints (:mod:`.waypoints`: the farthest valid formation, at most
+   ``planner.waypoint_step`` away, routing at each; every leg's ends kept) of the deployment
+   and of one lap; the lap is repeated for the mission's laps (every lap starts and ends
+   with the same formation).
 
 Pure: no printing, no files, randomness only from the generator passed in.
 """
@@ -149,8 +151,9 @@ def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator,
     path = rrt.shortcut(path, validity, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("shortcut"))
     t_short = budget.now()
     tick("waypoints")
-    pre = waypoints.make_waypoints(path, validity, mission.spec.planner.waypoint_step)
-    one = waypoints.make_waypoints(lap, validity, mission.spec.planner.waypoint_step)
+    step = mission.spec.planner.waypoint_step
+    pre = waypoints.make_waypoints(path, validity, step)
+    one = waypoints.make_waypoints(lap, validity, step, keep=_leg_ends(spans))
     wps, patrol = _repeat(mission, route, placed, pre, one, lap, spans, t_place - t_chart)
     lengths = (path_length(path), path_length(lap) * patrol.laps)
     return PatrolOutcome(
@@ -222,13 +225,19 @@ def _move_supports(mission: Mission, validity: Validity, regions: routes.Regions
     return rrt.shortcut(path, v, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("rrt")), v
 
 
-def _vertex_waypoints(path: FloatArray, forms: FloatArray) -> list[int]:
-    """Index in ``forms`` of every vertex of ``path`` (the waypoints keep every vertex)."""
-    out, w = [], 0
-    for p in path:
-        while np.max(np.abs(forms[w] - p)) > 1e-9:
+def _leg_ends(spans: list[tuple[int, int]]) -> list[int]:
+    """The lap vertices where a leg starts or ends (kept as waypoints), increasing."""
+    return sorted({v for span in spans for v in span})
+
+
+def _vertex_waypoints(path: FloatArray, forms: FloatArray, vertices: list[int]
+                      ) -> dict[int, int]:
+    """Index in ``forms`` of each of ``path``'s ``vertices`` (increasing; all waypoints)."""
+    out, w = {}, 0
+    for v in vertices:
+        while np.max(np.abs(forms[w] - path[v])) > 1e-9:
             w += 1
-        out.append(w)
+        out[v] = w
     return out
 
 
@@ -245,7 +254,7 @@ def _repeat(mission: Mission, route: PatrolRoute, placed: pl.PlacementResult,
     wps = waypoints.Waypoints(waypoints.step_times(forms, speeds), forms, alpha, slack)
     per_lap = len(one.formations) - 1
     base = len(pre.formations) - 1
-    at_vertex = _vertex_waypoints(lap, one.formations)
+    at_vertex = _vertex_waypoints(lap, one.formations, _leg_ends(spans))
     n = len(route.names)
     legs = [PlanLeg(origin=route.names[j], target=route.names[(j + 1) % n], lap=k,
                     start=base + k * per_lap + at_vertex[a], end=base + k * per_lap + at_vertex[b])
