@@ -77,10 +77,11 @@ def test_choose_takes_the_farthest_candidate_the_check_accepts(seed, step, res, 
         stop = next(s for s in stops if s > c)
         h = _horizon(forms, c, step, stop)
         assert k <= h
-        free = lambda j: first[j] <= c  # noqa: E731 - on the current segment
-        assert k == c + 1 or free(k) or answers[(forms[c].tobytes(), forms[k].tobytes())]
+        # first[j] <= c: candidate j is on the current segment (no check needed)
+        assert k == c + 1 or first[k] <= c or answers[(forms[c].tobytes(), forms[k].tobytes())]
         for j in range(k + 1, h + 1):  # every farther one was refused, or is off-limits
-            assert not free(j) and not answers.get((forms[c].tobytes(), forms[j].tobytes()), False)
+            assert first[j] > c
+            assert not answers.get((forms[c].tobytes(), forms[j].tobytes()), False)
 
 
 def test_the_default_check_is_the_fixed_step_generator():
