@@ -151,7 +151,9 @@ class PlannerSpec(_Strict):
     clearance: float = Field(default=0.05, ge=0.0, le=10.0, description="Extra distance to walls, m.")
     safe_distance: float = Field(default=0.6, gt=0.0, le=10.0, description="Minimum robot separation, m.")
     waypoint_step: float = Field(
-        default=1.0, ge=0.05, le=100.0, description="Max move between waypoints, m."
+        default=1.0, ge=0.05, le=100.0,
+        description="Upper bound on any robot's move between waypoints, m (each waypoint is "
+                    "the farthest valid formation along the path within it).",
     )
     simplify_time: float = Field(
         default=0.0, ge=0.0, le=3600.0, description="Extra seconds to shorten paths."

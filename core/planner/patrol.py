@@ -20,7 +20,8 @@ patrol task):
    checked with :meth:`Validity.motion_ok`, exactly as the goal planner's motions, so the
    plan carries the same guarantees (docs/plan-format.md);
 5. waypoints (:mod:`.waypoints`: the farthest valid formation, at most
-   ``planner.waypoint_step`` away, routing at each; every leg's ends kept) of the deployment
+   ``planner.waypoint_step`` away, routing at each; every leg's ends and every vertex where
+   the moving robots change kept) of the deployment
    and of one lap; the lap is repeated for the mission's laps (every lap starts and ends
    with the same formation).
 
@@ -152,8 +153,9 @@ def plan_patrol(mission: Mission, validity: Validity, gen: np.random.Generator,
     t_short = budget.now()
     tick("waypoints")
     step = mission.spec.planner.waypoint_step
-    pre = waypoints.make_waypoints(path, validity, step)
-    one = waypoints.make_waypoints(lap, validity, step, keep=_leg_ends(spans))
+    pre = waypoints.make_waypoints(path, validity, step, keep=_handovers(path))
+    one = waypoints.make_waypoints(lap, validity, step,
+                                   keep=sorted(set(_leg_ends(spans)) | set(_handovers(lap))))
     wps, patrol = _repeat(mission, route, placed, pre, one, lap, spans, t_place - t_chart)
     lengths = (path_length(path), path_length(lap) * patrol.laps)
     return PatrolOutcome(
@@ -223,6 +225,23 @@ def _move_supports(mission: Mission, validity: Validity, regions: routes.Regions
             raise PlanningError("patrol: a support robot cannot reach its station exactly")
         path = np.concatenate([path, b[None]])
     return rrt.shortcut(path, v, gen, SHORTCUT_ATTEMPTS, tick=lambda: tick("rrt")), v
+
+
+def _handovers(path: FloatArray) -> list[int]:
+    """The vertices where the set of moving robots changes (kept as waypoints).
+
+    The supports move only while the patrol robot waits (and the other way round); keeping
+    these vertices keeps the phases apart when the waypoint generator cuts across vertices.
+    """
+    moving = np.linalg.norm(np.diff(path, axis=0), axis=-1) > 1e-9  # (P-1, N)
+    out, last = [], None
+    for p in range(len(moving)):
+        if not moving[p].any():
+            continue
+        if last is not None and (moving[p] != last).any():
+            out.append(p)  # vertex p starts segment p
+        last = moving[p]
+    return out
 
 
 def _leg_ends(spans: list[tuple[int, int]]) -> list[int]:
