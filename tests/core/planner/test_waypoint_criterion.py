@@ -123,3 +123,20 @@ def test_robots_moving_together_keep_their_separation(tmp_path):
     walls = mission.map.free.buffer(-0.3)  # each line alone clears the walls
     assert all(walls.contains(LineString([a[i], b[i]])) for i in (1, 2))
     assert not v.sweep_ok(a, b) and len(forms) >= 3
+
+
+def test_a_plan_with_a_long_step_is_valid_by_the_oracle(tmp_path):
+    """Through the planner: moves that cut across path vertices, re-verified end to end."""
+    from plan_oracle import oracle_check
+
+    from commsnav.core.planner import plan_mission
+
+    the_map = {"free": [[0, 0, 20, 3], [17, 0, 20, 20]], "locations": {"goal": [18.5, 15.0]}}
+    robots = [("ap", "access_point", (0.8, 1.5)), ("relay", "support", (2.5, 1.0)),
+              ("sensing", "sensing", (4.0, 2.0))]
+    mission = mission_in(tmp_path, the_map, robots, step=100.0)
+    plan = plan_mission(mission, seed=0)
+    assert oracle_check(mission, plan) > len(plan.times)
+    assert len(plan.times) <= 6  # a corridor, a corner, a corridor (30 at the 1 m default)
+    sensing = plan.formations_array()[1:-1, mission.index("sensing")]
+    assert any(17.0 <= x <= 20.0 and y <= 3.0 for x, y in sensing)  # one at the corner
