@@ -26,7 +26,6 @@ ALLOWED = {
 # mission fields that core may leave unread, with the reason
 UNREAD = {
     "MissionSpec.description": "free text for people; shown by commsnav validate",
-    "ControllerSpec.gain": "the navigation gain k of the gradient flow u = -k grad(phi) (issue 11)",
 }
 
 
@@ -64,6 +63,11 @@ def test_core_prints_nothing_and_reads_files_only_in_the_loader():
         file_io = re.search(r"\bopen\(|\.read_text\(|\.read_bytes\(|\.write_", text)
         if rel not in ("core/mission/loader.py", "core/safeio.py") and file_io:
             offenders.append(f"{rel}: file I/O")
+        writes = re.search(
+            r"os\.(write|replace|rename|unlink|mkdir|makedirs|ftruncate)\(|O_WRONLY|O_RDWR|mkstemp", text
+        )
+        if writes:  # core/safeio.py reads; writing is runlog/safewrite.py
+            offenders.append(f"{rel}: writes files")
     assert not offenders, offenders
 
 

@@ -7,13 +7,18 @@ both; the mission is the one place its defaults come from.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from statistics import NormalDist
 from typing import Protocol
 
+import numpy as np
+
 from commsnav.core.arrays import FloatArray
+from commsnav.core.channel import LinkBudget
 from commsnav.core.control.controller import ControllerConfig
 from commsnav.core.control.dual_routing import DualParams, local_flows
+from commsnav.core.control.learnt_rates import LearningParams
 from commsnav.core.control.navigation import NavParams
 from commsnav.core.control.rates import LinkRates
 from commsnav.core.maps import nearest_wall
@@ -61,6 +66,16 @@ class WaypointSchedule:
         return WaypointSchedule(self.times[-1:] * 0.0, self.formations[-1:], self.alphas[-1:])
 
 
+def power_ratio(channel: LinkBudget) -> Callable[[float], float]:
+    """The channel model's reception ratio at a received power in dBm (its noise floor counted)."""
+
+    def ratio(rssi_dbm: float) -> float:
+        snr = 10.0 ** ((rssi_dbm - channel.noise_dbm) / 10.0)
+        return float(channel.mean_at_sinr(np.array([snr]))[0])
+
+    return ratio
+
+
 def obstacle_z(mission: Mission) -> tuple[float, ...]:
     """Per flow, the z of the robust communication obstacle; empty for the mean (eq. 7)."""
     ctl = mission.spec.controller
@@ -81,6 +96,13 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
     channel = mission.channel()
     rates = LinkRates(channel.links)
     walls = mission.map.walls
+    learning = (
+        LearningParams.from_mission(
+            ctl.rate_memory, ctl.rate_hz, ctl.rate_prior, power_ratio(channel) if ctl.rssi_prior else None
+        )
+        if ctl.rates == "learnt"
+        else None
+    )
 
     def wall_fn(x: FloatArray) -> tuple[float, FloatArray]:
         return nearest_wall(walls, x)
@@ -94,6 +116,8 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
             clearance=robot.radius + planner.clearance,
             separation=planner.safe_distance,
             v_max=robot.max_speed,
+            step=planner.waypoint_step,
+            gain=ctl.gain,
             obstacle_z=obstacle_z(mission),
         )
         configs.append(
@@ -109,6 +133,7 @@ def controller_configs(mission: Mission, waypoints: WaypointSchedule) -> list[Co
                 dual=dual,
                 rates=rates,
                 walls=wall_fn,
+                learning=learning,
             )
         )
     return configs

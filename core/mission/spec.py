@@ -141,6 +141,16 @@ class RoutingOptions(_Strict):
     receive_bound: bool = Field(default=False, description="Also bound each node's receive share by 1.")
 
 
+class CentralizedSpec(_Strict):
+    """The centralized baseline's coordinator (paper section 3.1, docs/systems.md)."""
+
+    routing: Literal["slack_everywhere", "slack_at_sources", "planned"] = Field(
+        default="slack_everywhere",
+        description="Re-solve the robust routing every round at the reported positions, with the "
+        "margin in every constraint ([8]) or at the sources only; or use the plan's routing.",
+    )
+
+
 class PlannerSpec(_Strict):
     """The global planner (outer loop)."""
 
@@ -151,7 +161,9 @@ class PlannerSpec(_Strict):
     clearance: float = Field(default=0.05, ge=0.0, le=10.0, description="Extra distance to walls, m.")
     safe_distance: float = Field(default=0.6, gt=0.0, le=10.0, description="Minimum robot separation, m.")
     waypoint_step: float = Field(
-        default=1.0, ge=0.05, le=100.0, description="Max move between waypoints, m."
+        default=1.0, ge=0.05, le=100.0,
+        description="Upper bound on any robot's move between waypoints, m (each waypoint is "
+                    "the farthest valid formation along the path within it).",
     )
     simplify_time: float = Field(
         default=0.0, ge=0.0, le=3600.0, description="Extra seconds to shorten paths."
@@ -167,7 +179,21 @@ class ControllerSpec(_Strict):
     delta: float = Field(default=0.3, gt=0.0, le=10.0, description="Curator: waypoint reached within, m.")
     kappa: float = Field(default=4.0, gt=0.0, le=50.0, description="Navigation function exponent.")
     tolerance_e: float = Field(default=0.05, ge=0.0, le=1.0, description="e of eq. 7.")
-    gain: float = Field(default=1.0, gt=0.0, le=100.0, description="Navigation velocity gain.")
+    gain: float = Field(
+        default=1.0, gt=0.0, le=100.0, description="Navigation gain (1: top speed one waypoint step away)."
+    )
+    rates: Literal["model", "learnt"] = Field(
+        default="learnt", description="Link rates: the model's expected values, or learnt from what is heard."
+    )
+    rate_memory: float = Field(
+        default=2.0, gt=0.0, le=600.0, description="Learnt rates: seconds of broadcasts remembered."
+    )
+    rate_prior: float = Field(
+        default=1.0, ge=0.0, le=100.0, description="Learnt rates: the model's weight, in memories."
+    )
+    rssi_prior: bool = Field(
+        default=False, description="Learnt rates: the prior at each message's received power (real radio)."
+    )
     alpha_penalty: float = Field(
         default=0.01, gt=0.0, le=10.0,
         description="c of V(alpha) = -c alpha^2 in the distributed routing (eq. 10).",
@@ -289,6 +315,9 @@ class MissionSpec(_Strict):
     routing: RoutingOptions = Field(default_factory=RoutingOptions)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
+    centralized: CentralizedSpec = Field(
+        default_factory=CentralizedSpec, description="The centralized baseline's coordinator."
+    )
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     world: WorldSpec = Field(
         default_factory=WorldSpec, description="How the true channel departs from the model."

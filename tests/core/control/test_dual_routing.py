@@ -227,7 +227,9 @@ def chains(draw: st.DrawFn) -> tuple[np.ndarray, FinkChannel]:
 SLOW_CHAIN = (np.array([[0.0, 0.0], [3.0, 0.0], [9.0, 0.0], [15.0, 0.0], [22.0, 0.0], [28.0, 0.0]]), THESIS)
 # Found with U at the source only and c = 0.01: 3 robots whose relay margin settles in 880 rounds.
 SLOW_TRIO = (np.array([[0.0, 0.0], [8.0, 0.0], [11.0, 0.0]]), THESIS)
-EXAMPLES = 40 if os.environ.get("COMMSNAV_EXHAUSTIVE") else 5
+# ... and 4 robots whose relay margins sit 0.023 short of 0 from round ~100 to ~2400: 2499 rounds.
+SLOWEST = (np.array([[0.0, 0.0], [8.0, 0.0], [12.0, 0.0], [18.0, 0.0]]), THESIS)
+EXAMPLES = 40 if os.environ.get("COMMSNAV_EXHAUSTIVE") else 3
 
 
 @settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
@@ -235,10 +237,13 @@ EXAMPLES = 40 if os.environ.get("COMMSNAV_EXHAUSTIVE") else 5
 @given(chains())
 @example(SLOW_CHAIN)
 @example(SLOW_TRIO)
+@example(SLOWEST)
 def test_random_feasible_chains_reach_integrity(case: tuple[np.ndarray, FinkChannel]) -> None:
     """Chains feasible with mean rates by a slack >= 0.15 (centralised check) meet (2) within
-    1200 rounds (SLOW_CHAIN above: 543 with the source-only utility and c = 0.01, SLOW_TRIO 880;
-    200 with the old every-node utility and c = 0.5). COMMSNAV_EXHAUSTIVE=1 draws 40 chains.
+    3000 rounds (SLOW_CHAIN above: 543 with the source-only utility and c = 0.01, SLOW_TRIO 880,
+    SLOWEST 2499; 200 with the old every-node utility and c = 0.5: with no utility at the relays
+    the dual is close to a linear programme's and has very slow modes). COMMSNAV_EXHAUSTIVE=1
+    draws 40 chains.
     Tighter chains converge too, but the dual of a formation whose airtime caps all bind is
     badly conditioned (kappa ~ 500 measured), so no round count is claimed for them. The
     examples are derandomized so that CI runs the same chains every time."""
@@ -248,7 +253,7 @@ def test_random_feasible_chains_reach_integrity(case: tuple[np.ndarray, FinkChan
     rates, _ = ch.matrices(pos)
     slack = lp_slack(rates, flows)
     fl = flows_of(n, flows)
-    run = run_static(rates, fl, DualParams(), 1200)
+    run = run_static(rates, fl, DualParams(), 3000)
     alpha = run.alpha[-1]
     assert alpha.sum(axis=(1, 2)).max() <= 1 + 1e-9  # transmit shares (2)
     assert (alpha >= 0).all()

@@ -16,6 +16,7 @@ from commsnav.core.control.dual_routing import LocalFlows
 from commsnav.core.control.messages import NeighbourMessage
 from commsnav.core.control.navigation import CommTerm, communication_obstacle
 from commsnav.core.control.rates import ChannelRates, EvaluatedRates, LinkRates
+from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission.loader import load_mission
 
 WALLS = np.array([[5.0, -1.0, 5.0, 1.0], [2.0, 3.0, 8.0, 3.0]])
@@ -93,11 +94,14 @@ def test_the_mission_option_reaches_every_robots_controller() -> None:
 
 
 def test_robust_obstacle_stops_the_source_nearer_its_relay() -> None:
-    """The sensing robot drives away from its only relay: the robust obstacle holds it where
-    the mean margin minus z sd reaches a_min - e, before the mean margin does."""
+    """The sensing robot drives 17 m down the hallway away from the others (who stay at their
+    starts): the robust obstacle holds it where the mean margin minus z sd reaches a_min - e
+    (measured: x = 16.7 m), the mean one lets it reach the goal at x = 20 m. Every broadcast
+    arrives here, so learnt rates would be 1: the model's rates (``controller.rates: model``)."""
     finals = {}
     for option in ("mean", "robust"):
-        mission = load_mission("levine-corner", {"controller.obstacle_margin": option})
+        mission = load_mission("levine-corner", {"controller.obstacle_margin": option,
+                                                 "controller.rates": "model"})
         starts = np.array([[r.start for r in mission.spec.robots]])
         goal = starts.copy()
         goal[0, 4] = [20.0, 1.0]  # far down the hallway: the link must stop it
@@ -106,14 +110,15 @@ def test_robust_obstacle_stops_the_source_nearer_its_relay() -> None:
         pos = starts[0].copy()
         states = [start_state(c) for c in cfgs]
         out: list[NeighbourMessage] = []
-        for r in range(400):
+        for r in range(900):
             t = r * 0.1
             new_out = []
             for i, c in enumerate(cfgs):
-                states[i], v, msg = step(c, states[i], t, pos[i], [m for m in out if m.sender != i])
+                inbox = [ReceivedMessage(m, r, None, t) for m in out if m.sender != i]
+                states[i], v, msg = step(c, states[i], t, pos[i], inbox)
                 new_out.append(msg)
                 if i == 4:  # only the sensing robot moves
                     pos[i] = pos[i] + 0.1 * v
             out = new_out
         finals[option] = float(pos[4, 0])
-    assert finals["robust"] < finals["mean"] - 0.3, finals
+    assert finals["robust"] < finals["mean"] - 1.0, finals
