@@ -20,7 +20,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from commsnav.core.channel import FinkChannel
@@ -33,6 +32,7 @@ from commsnav.core.control.dual_routing import (
     run_static,
 )
 from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
+from commsnav.core.routing.utility_oracle import solve_utility_problem
 
 TOL = 0.01
 HZ = 10.0
@@ -41,7 +41,8 @@ THESIS = FinkChannel(l0_dbm=-53.0)
 
 RULES: dict[str, DualParams] = {
     "field notes: U=log a, c=0.1, constant 0.1": DualParams(
-        step="constant", eps=0.1, c=0.1, e_u=0.0, margin_utility=False),
+        step="constant", eps=0.1, c=0.1, e_u=0.0, margin_utility=False, relay_w=1.0),
+    "before issue 11: U at every node, c=0.5": DualParams(c=0.5, relay_w=1.0),
     "constant 0.1": DualParams(step="constant", eps=0.1),
     "constant 0.3": DualParams(step="constant", eps=0.3),
     "bound-scaled, gamma 0.9": DualParams(step="bound", gamma=0.9),
@@ -56,32 +57,16 @@ def reference_optimum(
     rates: np.ndarray, flows: Sequence[LocalFlows], params: DualParams, active: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Solve problem (10) centrally (same U, V) for alpha (N, N, K) and margins (N, K)."""
-    n, k = rates.shape[0], flows[0].a_min.shape[0]
-    r = rates * np.outer(active, active) * (rates > params.link_min)
-    alphas = [cp.Variable((n, n), nonneg=True) for _ in range(k)]
-    cons = [sum(cp.sum(a, axis=1) for a in alphas) <= 1]
-    obj = 0
-    margins = []
-    for kk, a in enumerate(alphas):
-        dest = int(flows[0].destination[kk])
-        cons.append(cp.diag(a) == 0)
-        out = cp.sum(cp.multiply(a, r), axis=1)
-        inn = cp.sum(cp.multiply(a, r), axis=0)
-        m = out - cp.multiply(inn, (np.arange(n) != dest).astype(float))
-        margins.append(m)
-        obj = obj - params.c * cp.sum_squares(a)
-        for i in range(n):
-            if i == dest or not active[i]:
-                continue
-            amin = float(flows[i].a_min[kk])
-            shift = amin - params.e_u if params.margin_utility else -params.e_u
-            cons += [m[i] >= amin]
-            obj = obj + params.w * cp.log(cp.minimum(m[i], max(1.0, amin)) - shift)
-    prob = cp.Problem(cp.Maximize(obj), cons)
-    prob.solve(solver=cp.CLARABEL)
-    alpha = np.stack([a.value for a in alphas], axis=-1)
-    marg = np.stack([m.value for m in margins], axis=-1)
-    return np.maximum(alpha, 0.0), marg
+    n = rates.shape[0]
+    team = [Flow(int(np.flatnonzero([f.source[k] for f in flows])[0]),
+                 int(flows[0].destination[k]),
+                 float(max(f.a_min[k] for f in flows)))
+            for k in range(flows[0].a_min.shape[0])]
+    opt = solve_utility_problem(rates[:n, :n], team, c=params.c, w=params.w,
+                                relay_w=params.relay_w, e_u=params.e_u,
+                                margin_utility=params.margin_utility,
+                                link_min=params.link_min, active=active)
+    return opt.alpha, opt.margin
 
 
 def settle_round(
