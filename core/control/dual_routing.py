@@ -22,8 +22,11 @@ smooth between active-set changes.
   rows, ``w / lambda^2`` of the target), clipped to ``[floor D, D]``. The dual is only
   piecewise smooth, so the estimate falls by at most ``shrink`` per round and, with ``damp``,
   rises by ``1 / shrink`` when the robot's gradient changed sign (it overshot). Measured in
-  ``bench/dual_routing.py``: 2-13 rounds to re-converge on chains and random formations (90
-  on a tight L corridor) where the constant step needs 2-300; without damping
+  ``bench/dual_routing.py`` with the objective before issue 11 (U at every node, c = 0.5):
+  2-13 rounds to re-converge on chains and random formations (90 on a tight L corridor) where
+  the constant step needs 2-300. With U at the sources only and c = 0.01 the dual is close to
+  a linear programme's: 12-1301 rounds from a cold start on the levine-corner plan's
+  formations, up to ~2500 on a 4-robot test chain (docs/controller.md). Without damping
   ``gamma = 0.6`` can lock into active-set cycles. Formations that are only just feasible
   (every relay's airtime cap binding, targets clipped) have a dual condition number of ~500
   that no diagonal scaling removes: hundreds of rounds.
