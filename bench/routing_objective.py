@@ -15,7 +15,10 @@ channel, the sensing robot's (source's) margin of:
 * ``robust beta``: the least value of the robust communication obstacle (eq. 7 with
   ``a - z sd``, z the plan's, tolerance e) over the robots for the converged ``after`` routing,
   at the waypoint itself: below 0 the robust obstacle would hold a robot short of the
-  planner's own waypoint (the reason ``controller.obstacle_margin`` defaults to ``mean``).
+  planner's own waypoint (the reason ``controller.obstacle_margin`` defaults to ``mean``);
+* warm re-settling: from the routing converged at waypoint w, the rounds until the margins at
+  waypoint w + 1 stay within 0.01 of that formation's optimum, before and after (a team at top
+  speed moves one waypoint step in 20 rounds at 10 Hz).
 
 Run:  .venv/bin/python bench/routing_objective.py [--rounds 800] [--every 1]
 """
@@ -23,6 +26,8 @@ Run:  .venv/bin/python bench/routing_objective.py [--rounds 800] [--every 1]
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,7 +40,7 @@ from commsnav.core.control.dual_routing import (
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.team import routing_spec
 from commsnav.core.planner.pipeline import plan_mission
-from commsnav.core.routing import RoutingSolver, RoutingSpec
+from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
 from commsnav.core.routing.utility_oracle import solve_utility_problem
 
 TOL = 0.01
@@ -59,6 +64,25 @@ def robust_beta(alpha: np.ndarray, mean: np.ndarray, var: np.ndarray, dest: int,
     need = np.where(np.arange(mean.shape[0]) == src, a_min, 0.0)
     value = a - z * sd - need + e
     return float(np.delete(value, dest).min())
+
+
+def warm_settles(formations: np.ndarray, channel: Any, flows: Sequence[Flow], p: DualParams,
+                 horizon: int) -> np.ndarray:
+    """Rounds to re-settle at each waypoint from the routing converged at the one before."""
+    n = formations.shape[1]
+    fl = [local_flows(flows, i) for i in range(n)]
+    states = run_static(channel.matrices(formations[0])[0], fl, p, horizon).states
+    out = []
+    for pos in formations[1:]:
+        mean, _ = channel.matrices(pos)
+        opt = solve_utility_problem(mean, flows, c=p.c, w=p.w, relay_w=p.relay_w, e_u=p.e_u,
+                                    link_min=p.link_min)
+        run = run_static(mean, fl, p, horizon, states=states)
+        err = np.abs(run.margin - opt.margin[None]).reshape(horizon, -1).max(1)
+        bad = np.flatnonzero(err > TOL)
+        out.append(int(bad[-1] + 1) if bad.size else 0)
+        states = run.states
+    return np.array(out)
 
 
 def main() -> None:
@@ -116,6 +140,11 @@ def main() -> None:
     betas = np.array([r[6] for r in rows])
     print(f"robust obstacle below 0 at {int(np.sum(betas < 0))} of {len(betas)} waypoints "
           f"(least {betas.min():.3f}): it would hold a robot short of its own waypoint there")
+    for name, p in (("before", BEFORE), ("after", AFTER)):
+        warm = warm_settles(plan.formations_array(), channel, flows, p, args.rounds // 4)
+        print(f"{name}: warm re-settle rounds between consecutive waypoints: median "
+              f"{np.median(warm):.0f}, 90th percentile {np.percentile(warm, 90):.0f}, max "
+              f"{warm.max()} (the horizon: {args.rounds // 4}), over 20: {(warm > 20).sum()}/{warm.size}")
     settles = [r[5] for r in rows]
     done = [v for v in settles if v is not None]
     print(f"after: settle rounds median {np.median(done) if done else float('nan'):.0f}, max "
