@@ -19,7 +19,8 @@ from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
 from commsnav.core.routing.utility_oracle import solve_utility_problem
 
 CHANNEL = load_mission("levine-corner").channel()
-# waypoints 12, 24, 30 and 33 of `commsnav plan levine-corner --seed 0` (34 waypoints)
+# waypoints 12, 24, 30 and 33 of `commsnav plan levine-corner --seed 0` before the waypoint-times
+# change of issue 11 (34 waypoints then): real formations of the mission, fixed here
 PLAN = {
     12: [[0.8, 1.0], [6.28, 0.77], [8.08, 1.42], [11.37, 0.78], [15.2, 1.3]],
     24: [[0.8, 1.0], [10.64, 0.94], [13.68, 1.43], [19.48, 0.97], [23.51, 4.17]],
