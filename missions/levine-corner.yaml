@@ -3,7 +3,8 @@
 #
 # Channel: the radio's strength L0 is fixed by the rule of docs/missions.md (the smallest L0 on a
 # 1 dB grid from -53 dBm whose seed-0 plan has a robust slack of at least twice the planning
-# margin at its weakest waypoint): -46 dBm (slack 0.126 there). The building (n = 2.52, 6 dB per
+# margin at its weakest waypoint): -45 dBm (slack 0.119 there; re-applied for the waypoint times of
+# issue 11, -46 dBm before). The building (n = 2.52, 6 dB per
 # wall), the receiver (-70 dBm) and the saturating variance (a d / (b + d))^2 stay; before the
 # shared medium the mission had L0 = -43 dBm.
 name: levine-corner
@@ -22,7 +23,7 @@ task:
     - {robot: sensing, at: goal, tolerance: 0.5}
 channel:
   model: fink
-  l0_dbm: -46.0
+  l0_dbm: -45.0
   path_loss_exponent: 2.52
   noise_dbm: -70.0
   variance: saturating

@@ -6,7 +6,7 @@
 # barely perturbs the formation. Here support3, whose station is at the corner (D), stalls when
 # it reaches C (36-40 s in), while the sensing robot is still short of the corner: the stalled
 # robot is far from where the plan needs it, the situation the paper describes.
-# Channel as levine-stall's (L0 = -46 dBm by the rule of docs/missions.md; -43 dBm before).
+# Channel as levine-stall's (L0 = -45 dBm by the rule of docs/missions.md; -46, and -43 before).
 name: levine-stall-support3
 description: As levine-stall, but support3 (the corner relay) stalls for 120 s mid-hallway.
 map: ../../maps/levine-grw.yaml
@@ -23,7 +23,7 @@ task:
     - {robot: sensing, at: goal, tolerance: 0.5}
 channel:
   model: fink
-  l0_dbm: -46.0
+  l0_dbm: -45.0
   path_loss_exponent: 2.52
   noise_dbm: -70.0
   variance: saturating
