@@ -1,7 +1,7 @@
 """The hybrid's routing objective (eq. 10): U at each flow's source only, relays kept >= 0.
 
 Static formations: the levine-corner plan's waypoints (seed 0, rounded to cm) with the
-mission's own channel (Levine walls, L0 = -46 dBm). Oracles: the expected-value SOCP (the
+mission's own channel (Levine walls, L0 pinned at -46 dBm). Oracles: the expected-value SOCP (the
 robust routing with no variance term, core/routing/solver.py) for one flow, and problem (10)
 solved centrally with cvxpy (core/routing/utility_oracle.py) for several.
 """
@@ -18,7 +18,9 @@ from commsnav.core.mission.loader import load_mission
 from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
 from commsnav.core.routing.utility_oracle import solve_utility_problem
 
-CHANNEL = load_mission("levine-corner").channel()
+# the mission's channel at the L0 these formations were planned with (-46 dBm; the mission's
+# rule later moved it to -45 dBm, where cvxpy calls waypoint 12's two-flow optimum inaccurate)
+CHANNEL = load_mission("levine-corner", {"channel.l0_dbm": -46.0}).channel()
 # waypoints 12, 24, 30 and 33 of `commsnav plan levine-corner --seed 0` before the waypoint-times
 # change of issue 11 (34 waypoints then): real formations of the mission, fixed here
 PLAN = {
