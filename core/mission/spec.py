@@ -161,7 +161,9 @@ class PlannerSpec(_Strict):
     clearance: float = Field(default=0.05, ge=0.0, le=10.0, description="Extra distance to walls, m.")
     safe_distance: float = Field(default=0.6, gt=0.0, le=10.0, description="Minimum robot separation, m.")
     waypoint_step: float = Field(
-        default=1.0, ge=0.05, le=100.0, description="Max move between waypoints, m."
+        default=1.0, ge=0.05, le=100.0,
+        description="Upper bound on any robot's move between waypoints, m (each waypoint is "
+                    "the farthest valid formation along the path within it).",
     )
     simplify_time: float = Field(
         default=0.0, ge=0.0, le=3600.0, description="Extra seconds to shorten paths."
@@ -177,7 +179,43 @@ class ControllerSpec(_Strict):
     delta: float = Field(default=0.3, gt=0.0, le=10.0, description="Curator: waypoint reached within, m.")
     kappa: float = Field(default=4.0, gt=0.0, le=50.0, description="Navigation function exponent.")
     tolerance_e: float = Field(default=0.05, ge=0.0, le=1.0, description="e of eq. 7.")
-    gain: float = Field(default=1.0, gt=0.0, le=100.0, description="Navigation velocity gain.")
+    gain: float = Field(
+        default=1.0, gt=0.0, le=100.0, description="Navigation gain (1: top speed one waypoint step away)."
+    )
+    rates: Literal["model", "learnt"] = Field(
+        default="learnt", description="Link rates: the model's expected values, or learnt from what is heard."
+    )
+    rate_memory: float = Field(
+        default=2.0, gt=0.0, le=600.0, description="Learnt rates: seconds of broadcasts remembered."
+    )
+    rate_prior: float = Field(
+        default=1.0, ge=0.0, le=100.0, description="Learnt rates: the model's weight, in memories."
+    )
+    rssi_prior: bool = Field(
+        default=False, description="Learnt rates: the prior at each message's received power (real radio)."
+    )
+    alpha_penalty: float = Field(
+        default=0.01, gt=0.0, le=10.0,
+        description="c of V(alpha) = -c alpha^2 in the distributed routing (eq. 10).",
+    )
+    utility_offset: float = Field(
+        default=0.1, gt=0.0, le=1.0,
+        description="e_u of the source utility U = log(a - a_min + e_u) (eq. 10).",
+    )
+    relay_utility: float = Field(
+        default=0.0, ge=0.0, le=10.0,
+        description="Weight of log(a + e_u) at the relays (0: relays only keep a margin >= 0).",
+    )
+    obstacle_margin: Literal["mean", "robust"] = Field(
+        default="mean",
+        description="Communication obstacle (eq. 7) on the mean margin (the paper's) or on the mean "
+        "minus obstacle_z standard deviations.",
+    )
+    obstacle_z: float | None = Field(
+        default=None, ge=0.0, le=10.0,
+        description="robust: standard deviations below the mean; null: the planner's z of eq. 5, "
+        "Phi^-1 of the strictest flow confidence.",
+    )
 
 
 class TimeTrigger(_Strict):

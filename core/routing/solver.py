@@ -17,7 +17,9 @@ the tests compare). With ``RoutingSpec.slack_everywhere`` (s in every row, relay
 relay may need to send into the source to raise its own margin, so those variables are kept
 there, and the cheap checks (stated for slack at the sources) are not used. The sparse
 structure depends only on the spec: it is built once per :class:`RoutingSolver` and each call
-only writes the numbers of A.
+only writes the numbers of A. Every solution has its circulations cancelled
+(:mod:`.circulation`: acyclic per flow, the same margins, no larger variance), so callers see
+routes without cycles.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import scipy.sparse as sp
 
 from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.routing import checks as routing_checks
+from commsnav.core.routing.circulation import cancel_circulations
 from commsnav.core.routing.spec import (
     FEAS_TOL,
     SLACK_CAP,
@@ -78,7 +81,7 @@ class RoutingSolver:
     """
 
     def __init__(self, spec: RoutingSpec, *, max_iter: int = 100, persistent: bool = True,
-                 warm: bool = True) -> None:
+                 warm: bool = True, cancel_cycles: bool = True) -> None:
         """Build the sparse structure of the SOCP for ``spec``.
 
         Args:
@@ -88,11 +91,14 @@ class RoutingSolver:
                 otherwise build a fresh solver every call.
             warm: let :meth:`feasible` re-certify a formation with the link proportions of
                 the last SOCP solution (exact, and cheap for nearby formations).
+            cancel_cycles: cancel the circulations of every solution
+                (:func:`.circulation.cancel_circulations`); off only to compare with the raw
+                solver output (tests, ``bench/routing.py``).
         """
         self.spec = spec
         self.stats = RoutingStats()
         self._z = spec.z
-        self._persistent, self._warm = persistent, warm
+        self._persistent, self._warm, self._cancel = persistent, warm, cancel_cycles
         self._build_structure()
         self._checks = routing_checks.CheckStructure(spec, SLACK_CAP)
         self._settings = clarabel.DefaultSettings()
@@ -232,6 +238,8 @@ class RoutingSolver:
         n, k = self.spec.n, len(self.spec.flows)
         alpha = np.zeros((n, n, k))
         alpha[self._ei, self._ej, self._ek] = np.clip(x[: self._nv], 0.0, 1.0)
+        if self._cancel:
+            alpha = cancel_circulations(alpha, mean)  # same margins, no more variance (proof there)
         slack = float(x[self._nv])
         a, sd = routing_checks.margins(self.spec, alpha, mean, var)
         lam = np.where(self._cone_row >= 0, zd[np.maximum(self._cone_row, 0)], np.nan)

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.special import erf
@@ -20,6 +21,7 @@ from commsnav.core.control.navigation import (
     comm_term_from_state,
     communication_obstacle,
     navigation_function,
+    obstacle_product,
     segment_obstacle,
     velocity,
 )
@@ -43,7 +45,7 @@ P = NavParams(kappa=4.0, tolerance_e=0.05, clearance=0.3, separation=0.6, v_max=
 
 
 def source_term(alpha_out: np.ndarray, alpha_in: np.ndarray, a_min: float = 0.5) -> CommTerm:
-    flows = LocalFlows(np.array([a_min]), np.array([0]))
+    flows = LocalFlows(np.array([a_min]), np.array([0]), np.array([True]))
     return CommTerm(alpha_out.reshape(-1, 1), alpha_in.reshape(-1, 1), flows, 3, FINK)
 
 
@@ -181,7 +183,7 @@ def test_leaves_a_breached_clearance() -> None:
 
 
 def test_destination_has_no_communication_obstacle() -> None:
-    flows = LocalFlows(np.array([0.0]), np.array([3]))
+    flows = LocalFlows(np.array([0.0]), np.array([3]), np.array([False]))
     comm = CommTerm(np.zeros((1, 1)), np.ones((1, 1)), flows, 3, FINK)
     assert communication_obstacle(np.zeros(2), np.array([[30.0, 0.0]]), comm, P.tolerance_e) is None
 
@@ -191,7 +193,7 @@ def test_comm_term_from_state_reads_recent_neighbours() -> None:
     alpha_row = np.array([[0.0], [0.0], [0.0], [0.7]])
     msgs = [NeighbourMessage(1, 0.0, np.array([5.0, 0.0]), np.ones(1), alpha_row)]
     s = receive(s, 3, msgs)
-    others, term = comm_term_from_state(s, 3, LocalFlows(np.array([0.5]), np.array([0])),
+    others, term = comm_term_from_state(s, 3, LocalFlows(np.array([0.5]), np.array([0]), np.array([True])),
                                         FINK, 3)
     np.testing.assert_array_equal(others, [[5.0, 0.0]])
     assert term.alpha_in[0, 0] == 0.7
@@ -207,3 +209,65 @@ def test_link_rates_match_channel_rates_with_walls():
         slow, fast = ChannelRates(channel.matrices), LinkRates(channel.links)
         np.testing.assert_allclose(slow.rates(x, others), fast.rates(x, others))
         np.testing.assert_allclose(slow.gradients(x, others), fast.gradients(x, others), atol=1e-9)
+
+
+def held(goal_x: float) -> tuple[np.ndarray, CommTerm, np.ndarray]:
+    """A source whose only relay is at the origin, driven towards a goal beyond its reach."""
+    relay = np.array([[0.0, 0.0]])
+    comm = source_term(np.array([1.0]), np.array([0.0]))  # R = a_min - e = 0.45 near 9.3 m
+    xs = simulate(np.array([6.5, 0.3]), np.array([goal_x, 0.0]), 500, others=relay, comm=comm)
+    return xs, comm, relay
+
+
+@pytest.mark.parametrize("goal_x", [11.0, 20.0])
+def test_a_robot_held_by_its_communication_obstacle_stands_still(goal_x: float) -> None:
+    """Eq. 9 as a gradient flow: at the obstacle's edge the robot stops, it does not chatter."""
+    xs, comm, relay = held(goal_x)
+    last = xs[-101:]  # the last 10 s at dt = 0.1
+    c = communication_obstacle(last[-1], relay, comm, P.tolerance_e)
+    assert c is not None and 0.0 < c[0] < 0.15  # the obstacle binds: it is at its edge
+    assert goal_x - last[-1, 0] > 0.3  # and keeps it from its goal
+    assert np.linalg.norm(last[-1] - last[0]) < 0.1  # net displacement over 10 s
+    assert np.linalg.norm(np.diff(last, axis=0), axis=1).sum() < 0.1  # and no back and forth
+
+
+def test_the_free_space_command_is_top_speed_at_one_waypoint_step() -> None:
+    """The gain normalisation of docs/reproduction.md: gain 1, one step away, no obstacle."""
+    none = np.zeros((0, 2))
+    for step in (0.5, 1.0, 2.0):
+        p = dataclasses.replace(P, step=step)
+        v = velocity(np.array([step, 0.0]), np.zeros(2), none, p)
+        np.testing.assert_allclose(v, [-P.v_max, 0.0], rtol=1e-9)
+        far = velocity(np.array([30.0 * step, 0.0]), np.zeros(2), none, p)
+        np.testing.assert_allclose(far, [-P.v_max, 0.0], rtol=1e-9)  # saturated, not vanished
+        near = velocity(np.array([0.1 * step, 0.0]), np.zeros(2), none, p)
+        assert 0.0 < np.linalg.norm(near) < 0.5 * P.v_max  # a gradient flow: slower near the goal
+        half = velocity(np.array([step, 0.0]), np.zeros(2), none, dataclasses.replace(p, gain=0.5))
+        np.testing.assert_allclose(np.linalg.norm(half), 0.5 * P.v_max, rtol=1e-9)
+
+
+def test_a_free_robot_reaches_its_waypoint() -> None:
+    goal = np.array([1.0, 0.5])
+    xs = simulate(np.zeros(2), goal, 100)
+    assert np.linalg.norm(xs[-1] - goal) < 0.05
+
+
+def test_a_corridor_does_not_slow_a_robot_that_drives_along_it() -> None:
+    """Walls 0.8 m either side (beta about 0.5 at the centre): along the corridor, top speed."""
+    walls = [segment_obstacle(np.array([-10.0, y]), np.array([10.0, y])) for y in (-0.8, 0.8)]
+    v = velocity(np.zeros(2), np.array([1.0, 0.0]), np.zeros((0, 2)), P, obstacles=walls)
+    np.testing.assert_allclose(v, [P.v_max, 0.0], atol=1e-9)
+    assert obstacle_product(np.zeros(2), np.zeros((0, 2)), P, walls)[0] < 0.6
+
+
+def test_a_source_that_hears_nobody_halts() -> None:
+    """Eq. 7 with no links: every margin is 0, so a source's obstacle is violated (no direction)."""
+    comm = source_term(np.zeros(0), np.zeros(0))
+    nobody = np.zeros((0, 2))
+    c = communication_obstacle(np.zeros(2), nobody, comm, P.tolerance_e)
+    assert c is not None and c[0] == pytest.approx(P.tolerance_e - 0.5) and not c[1].any()
+    assert not velocity(np.zeros(2), np.array([5.0, 0.0]), nobody, P, comm=comm).any()
+    relay_flows = LocalFlows(np.array([0.0]), np.array([0]), np.array([False]))
+    relay = CommTerm(np.zeros((0, 1)), np.zeros((0, 1)), relay_flows, 3, FINK)
+    c = communication_obstacle(np.zeros(2), nobody, relay, P.tolerance_e)
+    assert c is not None and c[0] == pytest.approx(P.tolerance_e)  # a relay may still move
