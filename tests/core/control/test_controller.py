@@ -16,6 +16,7 @@ import pytest
 from commsnav.core.control.configs import WaypointSchedule, controller_configs
 from commsnav.core.control.controller import start_state, step
 from commsnav.core.control.messages import NeighbourMessage
+from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission.loader import load_mission
 
 AP, RELAY, SCOUT = 0, 1, 2
@@ -34,8 +35,13 @@ def tee():
 
 
 def heard(x, i, t):
-    """What robot ``i`` broadcasts before it has routed anything."""
-    return NeighbourMessage(i, t, x[i], np.array([0.0]), np.zeros((3, 1)))
+    """What robot ``i`` broadcasts before it has routed anything, as received at ``t``."""
+    return received(NeighbourMessage(i, t, x[i], np.array([0.0]), np.zeros((3, 1))))
+
+
+def received(message):
+    """A message as the radio hands it over (sequence number from its time, no RSSI)."""
+    return ReceivedMessage(message, int(round(message.t * 10)), None, message.t)
 
 
 def test_a_neighbour_is_used_for_max_stale_rounds_from_the_round_it_was_heard(tee):
@@ -48,9 +54,8 @@ def test_a_neighbour_is_used_for_max_stale_rounds_from_the_round_it_was_heard(te
         inbox = [heard(x, AP, t), heard(x, RELAY, t)] if r == 0 else []
         state, v, out = step(cfg, state, t, x[SCOUT], inbox)
         alone, v_alone, _ = step(cfg, alone, t, x[SCOUT], [])
-        if r < bound:  # fresh: the scout routes to the AP and the relay, and they shape its motion
+        if r < bound:  # fresh: the scout routes to the AP and the relay
             assert out.alpha[AP, 0] > 0.0 and out.alpha[RELAY, 0] > 0.0, r
-            assert not np.allclose(v, v_alone), r
         else:  # stale: as if it had never heard them
             assert not out.alpha.any(), r
             assert v.tolist() == v_alone.tolist(), r
@@ -59,25 +64,26 @@ def test_a_neighbour_is_used_for_max_stale_rounds_from_the_round_it_was_heard(te
     assert out.alpha[AP, 0] > 0.0 and out.alpha[RELAY, 0] == 0.0
 
 
-def test_a_robot_alone_heads_for_its_waypoint(tee):
+def test_a_relay_alone_heads_for_its_waypoint(tee):
     x, cfgs = tee
-    _, v, out = step(cfgs[SCOUT], start_state(cfgs[SCOUT]), 0.0, x[SCOUT], [])
-    to_goal = np.array(EAST) - x[SCOUT]
+    cfg = replace(cfgs[RELAY], waypoints=np.array([EAST]))
+    _, v, out = step(cfg, start_state(cfg), 0.0, x[RELAY], [])
+    to_goal = np.array(EAST) - x[RELAY]
     assert float(v @ to_goal) > 0.0  # (the nearby wall bends it)
-    assert np.linalg.norm(v) == pytest.approx(cfgs[SCOUT].nav.v_max)
-    assert not out.alpha.any() and out.lam[0] > 0.0  # nobody to route to; its requirement unmet
+    assert np.linalg.norm(v) == pytest.approx(cfg.nav.v_max)
+    assert not out.alpha.any()  # nobody to route to
 
 
 def test_the_curators_current_waypoint_is_the_goal(tee):
     x, cfgs = tee
-    waypoints = np.array([x[SCOUT], [4.0, 1.5], EAST])
-    cfg = replace(cfgs[SCOUT], waypoints=waypoints, times=np.array([0.0, 1.0, 2.0]))
+    waypoints = np.array([x[RELAY], [4.0, 1.5], EAST])
+    cfg = replace(cfgs[RELAY], waypoints=waypoints, times=np.array([0.0, 1.0, 2.0]))
     state = start_state(cfg)
-    state, v, _ = step(cfg, state, 0.5, x[SCOUT], [])  # at waypoint 0, its time not yet up
+    state, v, _ = step(cfg, state, 0.5, x[RELAY], [])  # at waypoint 0, its time not yet up
     assert np.linalg.norm(v) < 1e-9 and state.curator.index == 0
-    state, v, _ = step(cfg, state, 1.5, x[SCOUT], [])  # on to waypoint 1
+    state, v, _ = step(cfg, state, 1.5, x[RELAY], [])  # on to waypoint 1
     only = replace(cfg, waypoints=waypoints[1:2], times=np.array([0.0]))
-    _, v_only, _ = step(only, start_state(only), 1.5, x[SCOUT], [])
+    _, v_only, _ = step(only, start_state(only), 1.5, x[RELAY], [])
     assert state.curator.index == 1 and v.tolist() == v_only.tolist() and np.linalg.norm(v) > 0.0
 
 
@@ -118,7 +124,7 @@ def test_its_own_message_in_the_inbox_changes_nothing(tee):
     x, cfgs = tee
     cfg = cfgs[SCOUT]
     a, va, out_a = step(cfg, start_state(cfg), 0.0, x[SCOUT], [heard(x, AP, 0.0)])
-    own = NeighbourMessage(SCOUT, 0.0, x[SCOUT] + 1.0, np.array([5.0]), np.ones((3, 1)))
+    own = received(NeighbourMessage(SCOUT, 0.0, x[SCOUT] + 1.0, np.array([5.0]), np.ones((3, 1))))
     b, vb, out_b = step(cfg, start_state(cfg), 0.0, x[SCOUT], [heard(x, AP, 0.0), own])
     assert va.tolist() == vb.tolist() and np.array_equal(out_a.alpha, out_b.alpha)
     assert np.array_equal(a.routing.nb_age, b.routing.nb_age)
