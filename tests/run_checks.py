@@ -2,10 +2,10 @@
 
 * :func:`assert_bodies_valid`: no robot's disc ever leaves free space or overlaps another in the
   logged poses (the world's rule, re-checked with the map's own geometry).
-* :func:`routing_allows`: what the routing and the channel allow each flow at a tick, the
-  max-flow of the graph whose capacities are ``alpha_ij^k * R_ij`` (the shares the routing gives
-  times the true mean success of the link). No network can deliver more than this on average:
-  every delivered packet crossed a cut once.
+* :func:`delivered_and_allowed`: what the routing and the channel allow each flow over a run,
+  the max-flow of the graph whose capacities are ``alpha_ij^k * R_ij`` (the shares the routing
+  gives times the true mean success of the link) averaged over the run. No network can deliver
+  more: every delivered packet crossed every cut once.
 * :func:`assert_statistics_match`: the outcome's numbers are those of the ticks.
 
 :func:`checked_run` runs a simulation and applies the first and the last to it; the
@@ -76,30 +76,32 @@ def max_flow(capacity, source, destination):
     return maximum_flow(csr_matrix(cap), source, destination).flow_value / SCALE
 
 
-def routing_allows(tick, mean_rates, flows):
-    """(K,) what routing ``tick.alpha`` and the mean link rates (N, N) allow each flow.
-
-    A failed robot (``tick.failed``) neither sends nor receives: its links carry nothing.
-    """
+def capacities(tick, mean_rates):
+    """(N, N, K) airtime shares times link rates at a tick; a failed robot's links carry nothing."""
     works = ~np.asarray(tick.failed, dtype=bool)
     rates = mean_rates * works[:, None] * works[None, :]
-    return np.array([max_flow(tick.alpha[:, :, k] * rates, s, d) for k, (s, d) in enumerate(flows)])
+    return tick.alpha * rates[:, :, None]
 
 
 def delivered_and_allowed(mission, ticks, truth, flows):
-    """Mean delivered rate and mean allowed rate per flow over the post-warm-up ticks.
+    """Mean delivered rate and what the routing allowed per flow, over the post-warm-up ticks.
 
-    The delivered rate logged at t is over the window before t, so it is compared with the
-    routing of the ticks one window earlier.
+    What is allowed over a run is the max-flow of the time-averaged capacities: every cut of
+    the team bounds the packets that cross it over the run by its mean capacity (relay queues
+    let packets cross two cuts at different times, so the mean of each round's max-flow would
+    not be a bound), and the minimum cut of the averaged graph is the least of these. The
+    delivered rate logged at t is over the window before t, so it is compared with the
+    capacities of the ticks one window earlier.
     """
     window = mission.spec.simulation.window
     rng = np.random.default_rng(0)  # only for the fading draw, which the mean does not use
     t = np.array([tk.t for tk in ticks])
-    allowed = np.array([routing_allows(tk, truth.links(tk.positions, rng).mean, flows) for tk in ticks])
-    late = t >= window
     early = t <= t[-1] - window
+    cap = np.mean([capacities(tk, truth.links(tk.positions, rng).mean)
+                   for tk, e in zip(ticks, early, strict=True) if e], axis=0)
+    allowed = np.array([max_flow(cap[:, :, k], s, d) for k, (s, d) in enumerate(flows)])
     rates = np.array([tk.rates for tk in ticks])
-    return rates[late].mean(axis=0), allowed[early].mean(axis=0)
+    return rates[t >= window].mean(axis=0), allowed
 
 
 def assert_statistics_match(mission, ticks, outcome, task_robot):
