@@ -44,7 +44,7 @@ from commsnav.deploy.traffic import FlowTraffic
 from commsnav.deploy.wire import FLOW, RUNNING, STATUS, STOP, RobotPlan, Status, Stop, WireError
 from commsnav.drivers.clock import Clock
 from commsnav.drivers.localisation import PoseSource
-from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.drivers.radio_link import ControlFrame, RadioLink
 
 STATUS_EVERY = 1.0  # seconds between a robot's STATUS reports
 

@@ -50,7 +50,7 @@ from commsnav.deploy.wire import (
     read_ack,
 )
 from commsnav.drivers.clock import Clock
-from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.drivers.radio_link import ControlFrame, RadioLink
 from commsnav.runlog.safewrite import RowFile
 from commsnav.runlog.writer import csv_text
 

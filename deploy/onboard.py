@@ -31,7 +31,7 @@ from commsnav.deploy.wire import (
     read_chunk,
 )
 from commsnav.drivers.clock import Clock
-from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.drivers.radio_link import ControlFrame, RadioLink
 
 HELLO_EVERY = 0.5
 ACK_EVERY = 0.1

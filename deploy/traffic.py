@@ -37,7 +37,7 @@ from commsnav.core.control.auth import OVERHEAD
 from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, slots_between
 from commsnav.deploy.delivered import DeliveredWindow
 from commsnav.deploy.wire import FLOW, FLOW_HEADER, FlowPacket, WireError, test_pattern
-from commsnav.drivers.radio import ControlFrame, RadioLink
+from commsnav.drivers.radio_link import ControlFrame, RadioLink
 
 FLOW_COLUMNS = (
     "t",

@@ -17,9 +17,9 @@ full timeout when the answer comes back before the waiting thread is parked).
 Unicast addresses are learned from authenticated frames: the 64-bit source address of a
 frame whose tag is right becomes the address of the robot index it names.
 
-The link estimate: :class:`ReceptionStats` counts, per neighbour, the share of its last
-``window`` broadcasts that arrived (from the message sequence numbers). Each neighbour
-message comes out of :meth:`XBeeRadio.drain` as a
+The link estimate: :class:`~commsnav.drivers.radio_link.ReceptionStats` counts, per
+neighbour, the share of its last ``window`` broadcasts that arrived (from the message
+sequence numbers). Each neighbour message comes out of :meth:`XBeeRadio.drain` as a
 :class:`~commsnav.core.control.received.ReceivedMessage` with that sequence number and the
 RSSI (per packet on 802.15.4, whose RX64 frames carry it; on DigiMesh the last AT DB answer).
 """
@@ -32,8 +32,7 @@ import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import serial
 from digi.xbee.devices import DigiMeshDevice, Raw802Device, XBeeDevice
@@ -44,7 +43,7 @@ from digi.xbee.packets.aft import ApiFrameType
 from digi.xbee.packets.common import ATCommPacket, ATCommResponsePacket, TransmitPacket
 from digi.xbee.packets.raw import TX64Packet
 
-from commsnav.core.control.auth import OVERHEAD, Frame, FrameOpener, FrameSealer
+from commsnav.core.control.auth import OVERHEAD, FrameOpener, FrameSealer
 from commsnav.core.control.codec import (
     DEFAULT_MAX_PAYLOAD,
     CodecError,
@@ -57,6 +56,7 @@ from commsnav.core.control.codec import (
 from commsnav.core.control.messages import NeighbourMessage
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.drivers.errors import HardwareError
+from commsnav.drivers.radio_link import ControlFrame, ReceptionStats, StatusCallback
 from commsnav.drivers.xbee_probe import DEFAULT_BAUD, probe, protocol_of
 
 KIND_NEIGHBOUR = 1  # the body is a codec chunk; the other kinds belong to commsnav.deploy.wire
@@ -64,95 +64,6 @@ RECEIVE_TYPES = (ApiFrameType.RECEIVE_PACKET, ApiFrameType.RX_64)
 STATUS_TYPES = (ApiFrameType.TRANSMIT_STATUS, ApiFrameType.TX_STATUS)
 STATUS_TIMEOUT = 2.0  # seconds after which a unicast without a transmit status counts as failed
 logging.getLogger("digi.xbee").addHandler(logging.NullHandler())  # the errors raised say what matters
-
-StatusCallback = Callable[[bool], None]
-
-
-@dataclass(frozen=True)
-class ControlFrame:
-    """A received frame of a kind other than neighbour messages."""
-
-    frame: Frame
-    rssi_dbm: float | None
-    t: float
-
-
-class RadioLink(Protocol):
-    """What the agent needs from a radio."""
-
-    index: int
-    max_payload: int
-
-    def broadcast(self, msg: NeighbourMessage) -> int:
-        """Send a message to every neighbour; returns the number of radio payloads."""
-        ...
-
-    def send(
-        self, kind: int, body: bytes, dest: int | None = None, on_status: StatusCallback | None = None
-    ) -> bool:
-        """Send one frame, broadcast (``dest`` None) or to a robot; False if its address is unknown."""
-        ...
-
-    def drain(self) -> list[ReceivedMessage]:
-        """Neighbour messages completed since the last call (newest per sender), without blocking."""
-        ...
-
-    def take(self) -> list[ControlFrame]:
-        """Other frames received since the last call, in arrival order."""
-        ...
-
-    def knows(self, robot: int) -> bool:
-        """Whether a unicast to ``robot`` can be addressed (it was heard)."""
-        ...
-
-    def rssi(self) -> float | None:
-        """RSSI of the last packet received, dBm, or None."""
-        ...
-
-    def heard_ratio(self, sender: int) -> float:
-        """Share of the sender's recent broadcasts that arrived, in [0, 1]."""
-        ...
-
-    def counters(self) -> dict[str, Any]:
-        """Counts of what the link sent, received and dropped."""
-        ...
-
-    def close(self) -> None:
-        """Release the radio."""
-        ...
-
-
-class ReceptionStats:
-    """Per-sender share of broadcasts heard, from their sequence numbers.
-
-    Args:
-        n: team size.
-        window: how many of each sender's latest sequence numbers count.
-    """
-
-    def __init__(self, n: int, window: int = 50) -> None:
-        self.window = window
-        self._newest: list[int | None] = [None] * n
-        self._seen: list[set[int]] = [set() for _ in range(n)]
-        self._span: list[int] = [0] * n
-
-    def heard(self, sender: int, seq: int) -> None:
-        """Record that ``sender``'s message ``seq`` arrived."""
-        newest = self._newest[sender]
-        if newest is None or seq_delta(seq, newest) < -self.window:
-            self._newest[sender], self._seen[sender], self._span[sender] = seq, {seq}, 1
-            return
-        if seq_delta(seq, newest) > 0:
-            self._span[sender] = min(self.window, self._span[sender] + seq_delta(seq, newest))
-            self._newest[sender] = newest = seq
-        seen = self._seen[sender] | {seq}
-        self._seen[sender] = {s for s in seen if 0 <= seq_delta(newest, s) < self.window}
-
-    def ratio(self, sender: int) -> float:
-        """Share of the sender's recent broadcasts heard, in [0, 1]; 0 if never heard."""
-        span = self._span[sender]
-        return len(self._seen[sender]) / span if span else 0.0
-
 
 class XBeeRadio:
     """An XBee radio in API mode carrying this robot's authenticated frames (module docstring).

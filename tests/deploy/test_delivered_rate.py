@@ -21,7 +21,7 @@ from commsnav.core.control.auth import Frame
 from commsnav.deploy.delivered import DeliveredWindow
 from commsnav.deploy.traffic import FlowTraffic
 from commsnav.deploy.wire import FLOW, FlowPacket
-from commsnav.drivers.radio import ControlFrame
+from commsnav.drivers.radio_link import ControlFrame
 
 RATE, HZ, WINDOW = 50.0, 10.0, 2.0  # slots/s, rounds/s, s (lab-tee's)
 LAG = 5  # one round's slots

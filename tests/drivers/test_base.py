@@ -47,15 +47,22 @@ def test_basicmicro_reads_version_and_encoders_advance_at_the_commanded_qpps(rob
     try:
         assert dev.ReadVersion(ADDR) == (True, "USB Roboclaw 2x7a v4.1.34\n")
         assert dev.ResetEncoders(ADDR)
-        start = time.monotonic()
+        # The encoders count from when the controller took the command to when it answered the
+        # read: at least the time between the command's answer and the read's request, at most
+        # the time from the command's request to the read's answer (a loaded machine widens
+        # the bracket, never moves it).
+        before = time.monotonic()
         assert dev.SpeedM1M2(ADDR, 12000, -8000)
+        commanded = time.monotonic()
         time.sleep(0.4)
+        asked = time.monotonic()
         ok1, enc1, status1 = dev.ReadEncM1(ADDR)
+        answered = time.monotonic()
         ok2, enc2, status2 = dev.ReadEncM2(ADDR)
-        elapsed = time.monotonic() - start
+        answered2 = time.monotonic()
         assert ok1 and ok2
-        assert signed(enc1) == pytest.approx(12000 * elapsed, rel=0.05)
-        assert signed(enc2) == pytest.approx(-8000 * elapsed, rel=0.05)
+        assert 12000 * (asked - commanded) * 0.99 <= signed(enc1) <= 12000 * (answered - before) * 1.01 + 1
+        assert 8000 * (answered - commanded) * 0.99 <= -signed(enc2) <= 8000 * (answered2 - before) * 1.01 + 1
         assert status1 & 0x02 == 0 and status2 & 0x02  # direction bit: M2 runs backwards
         ok, s1, s2 = dev.GetSpeeds(ADDR)
         assert ok and (s1, signed(s2)) == (12000, -8000)

@@ -12,7 +12,8 @@ from digi.xbee.models.protocol import XBeeProtocol
 
 from commsnav.core.control.messages import NeighbourMessage
 from commsnav.drivers.errors import HardwareError
-from commsnav.drivers.radio import ReceptionStats, XBeeRadio, probe
+from commsnav.drivers.radio import XBeeRadio, probe
+from commsnav.drivers.radio_link import ReceptionStats
 from commsnav.drivers.testbed.xbee import Air, EmulatedXBee, FrameParser, api_frame
 
 # Digi's XBeeDM_Receive_Data example (os.mbed.com): a broadcast transmit request of "Hello XBee!"
