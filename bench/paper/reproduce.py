@@ -79,11 +79,13 @@ def main() -> int:
         print(f"levine-corner failed (exit {code}): {err}", file=sys.stderr)
         return code
     print("== section 4.2: levine-stall on the same plan", flush=True)
-    code, err, _ = simulate(["levine-stall", "--plan", str(corner / "plan.json"), "--system", "all", *common,
-                             "-o", str(stall)], log)
+    # The stall missions are the corner's plus an event: their digests differ, so the corner's plan
+    # is accepted with --ignore-digest, which still checks robots, starts, flows and channel.
+    same_plan = ["--plan", str(corner / "plan.json"), "--ignore-digest"]
+    code, err, _ = simulate(["levine-stall", *same_plan, "--system", "all", *common, "-o", str(stall)], log)
     dirs = [corner] + ([stall] if code == 0 else [])
     print("== section 4.2, variant: the corner relay (support3) stalls mid-hallway, same plan", flush=True)
-    code, err, _ = simulate([str(HERE / "levine-stall-support3.yaml"), "--plan", str(corner / "plan.json"),
+    code, err, _ = simulate([str(HERE / "levine-stall-support3.yaml"), *same_plan,
                              "--system", "all", *common, "-o", str(variant)], log)
     dirs += [variant] if code == 0 else []
     print("== section 5: levine-patrol, 20 laps", flush=True)
