@@ -224,9 +224,14 @@ class XBeeRadio:
         return robot in self.addresses
 
     def drain(self) -> list[ReceivedMessage]:
-        """Neighbour messages completed since the last call, the newest per sender, sorted by sender."""
+        """Every neighbour message completed since the last call, by sender, in sequence order.
+
+        Each sender's newest comes last, so a controller that merges them in order keeps the
+        newest state, and the link estimator counts each broadcast that arrived (keeping only
+        the newest would count a sender's second message of a round as missed).
+        """
         now = self._clock()
-        newest: dict[int, ReceivedMessage] = {}
+        heard: dict[int, list[ReceivedMessage]] = {}
         while self._inbox:
             chunk, rssi, _ = self._inbox.popleft()
             done = self.reassembler.push(chunk, now)
@@ -245,9 +250,14 @@ class XBeeRadio:
                 self.decode_errors += 1
                 continue
             self.reception.heard(sender, seq)
-            if sender not in newest or seq_delta(seq, newest[sender].seq) > 0:
-                newest[sender] = ReceivedMessage(msg, seq, self._rssi if rssi is None else rssi, now)
-        return [newest[s] for s in sorted(newest)]
+            heard.setdefault(sender, []).append(
+                ReceivedMessage(msg, seq, self._rssi if rssi is None else rssi, now)
+            )
+        out: list[ReceivedMessage] = []
+        for s in sorted(heard):
+            first = heard[s][0].seq
+            out.extend(sorted(heard[s], key=lambda r, first=first: seq_delta(r.seq, first)))
+        return out
 
     def take(self) -> list[ControlFrame]:
         """The other frames received since the last call, in arrival order."""

@@ -49,7 +49,7 @@ class RadioLink(Protocol):
         ...
 
     def drain(self) -> list[ReceivedMessage]:
-        """Neighbour messages completed since the last call (newest per sender), without blocking."""
+        """Neighbour messages completed since the last call (each sender's newest last), without blocking."""
         ...
 
     def take(self) -> list[ControlFrame]:

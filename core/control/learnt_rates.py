@@ -32,11 +32,11 @@ without a message from ``j`` counts as one missed broadcast in the estimate (rob
 once a round at the same ``rate_hz``), so a link that goes quiet loses its rate at once
 instead of keeping its last value until the next message.
 
-Two things the count measures besides the link (left as they are, and said here): a message
-cut into ``F`` frames arrives only if all do, so where messages need more than one frame (large
-teams, many flows) the ratio learnt is about ``R^F``; and the onboard radio hands the agent
-only the newest message per sender and round, so a second message of the same sender in one
-round counts as missed (rare: every robot broadcasts once a round).
+What the count measures besides the link (left as it is, and said here): a message cut into
+``F`` frames arrives only if all do, so where messages need more than one frame (large teams,
+many flows) the ratio learnt is about ``R^F``. The onboard radio hands the agent every message
+that arrived, a sender's newest last (two of a sender's broadcasts in one round, as process
+jitter makes them on the robots, are two broadcasts heard, not one heard and one missed).
 
 What moves with the robot between broadcasts is the model: the communication obstacle (eq. 7)
 needs ``grad R_ij``, and the estimator gives a level, not a slope. The gradient used is the

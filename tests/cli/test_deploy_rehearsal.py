@@ -208,10 +208,15 @@ def test_no_logged_row_is_lost(clean_run):
 
 @pytest.fixture(scope="module")
 def lossy_run(short_plan, tmp_path_factory):
-    """20 % frame loss on top of the world's channel, nothing else."""
+    """20 % frame loss on top of the world's channel, nothing else.
+
+    The run lasts three times the plan (42 s for 14 s of waypoints): with the links' rates
+    learnt from what is heard (issue 11), 20 % loss is 20 % less rate, and the communication
+    obstacle slows the team where the margin gets thin; it must still get there.
+    """
     mission, times, formations = short_plan
     out = tmp_path_factory.mktemp("lossy")
-    reh, thread = start(mission, times, formations, out, duration=26.0, loss=0.2, seed=4)
+    reh, thread = start(mission, times, formations, out, duration=3 * PLAN_SECONDS, loss=0.2, seed=4)
     try:
         thread.join(timeout=120)
         codes = reh.wait(timeout=30)
@@ -268,7 +273,11 @@ def test_with_frame_loss_a_restart_and_a_silent_base_the_mission_completes(fault
     # another): see the issue note.
     assert 0 < last
     assert meta(out, "scout")["final_waypoint"] >= 3
-    assert meta(out, "relay")["final_waypoint"] >= int(killed_rows[-1]["waypoint"]) + 2
+    # The restarted relay resumes from its waypoint, never from an earlier one. How far it gets
+    # after that is not asserted: once the base is silent the learnt rates of the links to it
+    # fall (silence counts as missed broadcasts, issue 11) and the communication obstacle holds
+    # the team where the flow can no longer be served, which is what it is for.
+    assert meta(out, "relay")["final_waypoint"] >= int(killed_rows[-1]["waypoint"])
     for rid in ("relay", "scout"):
         m = meta(out, rid)
         assert m["status"] == "finished", rid

@@ -91,13 +91,15 @@ def test_messages_were_exchanged_and_routing_became_active(team_run):
         assert meta["deploy"]["rssi_dbm_last"] == -40.0
         counters = meta["deploy"]["radio"]
         assert counters["impostors"] == counters["decode_errors"] == counters["rejected"] == 0
-        assert counters["delivered"] >= meta["deploy"]["messages_heard"] > 100  # newest per round kept
-    for rid in ("relay", "scout"):  # they route the sensing robot's flow
+        assert counters["delivered"] >= meta["deploy"]["messages_heard"] > 100  # every message heard
+    scout = run.members["scout"].agent.state.routing  # the source routes its flow
+    assert np.abs(scout.alpha).sum() > 0.1 and scout.lam.sum() > 0  # its dual for the flow is active
+    for rid in ("relay", "scout"):
         routing = run.members[rid].agent.state.routing
-        assert np.abs(routing.alpha).sum() > 0.1
         assert np.isfinite(routing.nb_position[mission.index("ap")]).all()
-        assert len(rows(out / rid / "routes.csv")) > 50
-        assert routing.lam.sum() > 0  # its dual for the flow is active
+        # routes.csv logs a robot's links in use; with the utility at the source only (issue 11) a
+        # relay carries no more than the flow needs: in use for a while, not necessarily at the end
+        assert len(rows(out / rid / "routes.csv")) > 10
     heard_lam = run.members["ap"].agent.state.routing.nb_lam  # the duals the ap heard
     assert heard_lam[mission.index("relay")].sum() > 0 and heard_lam[mission.index("scout")].sum() > 0
 

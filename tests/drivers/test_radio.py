@@ -120,8 +120,11 @@ def test_lossy_air_and_reception_ratio(air):
         assert wait_for(lambda: ems[1].received_payloads >= 10)
         time.sleep(0.2)
         heard = rx.drain()
-        assert len(heard) == 1  # only the newest message per sender is kept
-        assert 0.2 < rx.heard_ratio(0) < 0.8 and ems[1].received_payloads < 40
+        # every message that arrived is handed over once, in sequence order, the newest last
+        assert 0.2 * 40 < len(heard) < 0.8 * 40 and ems[1].received_payloads < 40
+        seqs = [r.seq for r in heard]
+        assert seqs == sorted(set(seqs)) and heard[-1].message.t == max(r.message.t for r in heard)
+        assert rx.drain() == []
     finally:
         tx.close()
         rx.close()
