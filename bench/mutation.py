@@ -60,17 +60,26 @@ TARGETS: dict[str, list[str]] = {
     "core/routing/oracle.py": ["tests/core/test_routing.py"],
     "core/routing/checks.py": ["tests/core/test_routing_certificates.py",
                                "tests/core/test_routing_checks.py"],
-    "core/control/controller.py": ["tests/core/control/test_controller.py"],
+    "core/control/controller.py": ["tests/core/control/test_controller.py",
+                                   "tests/core/control/test_obstacle_margin.py"],
+    "core/control/learnt_rates.py": ["tests/core/control/test_learnt_rates.py"],
+    "core/control/curator.py": ["tests/core/control/test_curator.py"],
+    "core/control/centralized.py": ["tests/core/control/test_centralized.py"],
+    "core/control/navigation.py": ["tests/core/control/test_navigation.py",
+                                   "tests/core/control/test_obstacle_margin.py"],
+    "core/control/routing_objective.py": ["tests/core/control/test_routing_objective.py",
+                                          "tests/core/control/test_dual_routing.py"],
+    "core/routing/circulation.py": ["tests/core/test_routing_circulation.py"],
 }
 
 
 def make_copy(dest: Path) -> Path:
     """Copy the repository's work tree (without .git, venvs and caches) and build the shim."""
     ignore = shutil.ignore_patterns(".git", ".venv", "__pycache__", ".hypothesis", ".mypy_cache",
-                                    ".ruff_cache", ".pytest_cache", "out", "*.egg-info")
+                                    ".ruff_cache", ".pytest_cache", "out", "*.egg-info", "runs")
     for name in sorted(os.listdir(ROOT)):
         src = ROOT / name
-        if name in {".git", ".venv"} or name.endswith(".egg-info"):
+        if name in {".git", ".venv", "runs"} or name.endswith(".egg-info"):
             continue
         if src.is_dir():
             shutil.copytree(src, dest / name, ignore=ignore, symlinks=True)

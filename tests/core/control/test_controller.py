@@ -128,3 +128,40 @@ def test_its_own_message_in_the_inbox_changes_nothing(tee):
     b, vb, out_b = step(cfg, start_state(cfg), 0.0, x[SCOUT], [heard(x, AP, 0.0), own])
     assert va.tolist() == vb.tolist() and np.array_equal(out_a.alpha, out_b.alpha)
     assert np.array_equal(a.routing.nb_age, b.routing.nb_age)
+
+
+@pytest.mark.parametrize("bound", [2, 4, 5])
+def test_the_staleness_bound_holds_for_any_max_stale(tee, bound):
+    """Exactly ``max_stale`` rounds, whatever its value (the default alone hides an off-by-one)."""
+    x, cfgs = tee
+    cfg = replace(cfgs[SCOUT], dual=replace(cfgs[SCOUT].dual, max_stale=bound))
+    state = start_state(cfg)
+    for r in range(bound + 2):
+        t = 0.1 * r
+        state, _, out = step(cfg, state, t, x[SCOUT], [heard(x, AP, t)] if r == 0 else [])
+        assert bool(out.alpha[AP, 0] > 0.0) == (r < bound), (bound, r)
+
+
+def test_the_link_estimator_counts_what_the_step_receives(tee):
+    """With learnt rates (the default) every round's inbox feeds the estimator; with
+    ``rates: model`` (no learning) nothing is counted."""
+    x, cfgs = tee
+    cfg = cfgs[SCOUT]
+    assert cfg.learning is not None  # lab-tee uses the default, learnt rates
+    state = start_state(cfg)
+    for r in range(5):
+        t = 0.1 * r
+        state, _, _ = step(cfg, state, t, x[SCOUT], [heard(x, AP, t)] if r != 2 else [])
+    assert state.links.heard[AP] > 3.0 and state.links.missed[AP] > 0.5  # 4 heard, 1 missed
+    assert state.links.newest[AP] == 4 and state.links.heard[RELAY] == 0.0
+    model = replace(cfg, learning=None)
+    quiet = start_state(model)
+    for r in range(5):
+        quiet, _, _ = step(model, quiet, 0.1 * r, x[SCOUT], [heard(x, AP, 0.1 * r)])
+    assert not quiet.links.heard.any() and (quiet.links.newest == -1).all()
+
+
+def test_a_controller_config_cannot_be_changed_after_the_start(tee):
+    _, cfgs = tee
+    with pytest.raises(AttributeError):
+        cfgs[SCOUT].index = 0  # type: ignore[misc]

@@ -127,3 +127,14 @@ def test_the_estimate_never_leaves_0_1(rounds, model, memory_s, prior, rate_hz, 
         assert 0.0 <= est[0] <= 1.0
         assert counts.heard[1] >= 0.0 and counts.missed[1] >= 0.0
         assert counts.heard[1] + counts.missed[1] <= params.memory + 1e-9 * params.memory
+
+
+def test_silence_after_a_first_message_numbered_zero_counts_as_missed():
+    """A sender heard once (sequence number 0) and then silent loses its rate round by round."""
+    counts = observe(start_counts(3), [broadcast(0)], RULE)
+    estimates = []
+    for _ in range(10):
+        counts = observe(counts, [], RULE)
+        estimates.append(estimate(counts, np.array([0.9]), SENDER, RULE)[0])
+    assert all(b < a for a, b in zip(estimates, estimates[1:], strict=False))
+    assert estimates[-1] < 0.8
