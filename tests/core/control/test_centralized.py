@@ -178,3 +178,35 @@ def test_run_json_records_the_re_solves(tee, tmp_path):
     run_trial(TrialJob(mission.source, plan.model_dump_json(), "centralized", 0, 3, 1.0, str(tmp_path)))
     meta = json.loads((tmp_path / "run.json").read_text())
     assert meta["coordinator"] == {"routing": "slack_everywhere", "solves": 11, "infeasible": 0}
+
+
+def test_planned_routing_is_the_previous_or_the_current_waypoints_at_any_index():
+    """Only the two formations around the team (w - 1 and w) are candidates, at any w."""
+    base = np.array([[0.0, 0.0], [0.0, 2.0], [0.0, 4.0]])
+    formations = np.stack([base + [w, 0.0] for w in range(8)])
+    alphas = np.zeros((8, 3, 3, 1))
+    alphas[:, 1, 0, 0] = 0.1 * (np.arange(8) + 1)
+    plan = central.CentralPlan(formations, alphas)
+    for w in range(1, 8):
+        at_previous = central.planned_routing(plan, w, formations[w - 1] + 0.1)
+        assert at_previous[1, 0, 0] == pytest.approx(0.1 * w), w
+        at_far_back = central.planned_routing(plan, w, formations[0])  # nearer to w - 1 than to w
+        assert at_far_back[1, 0, 0] == pytest.approx(0.1 * w), w
+
+
+def test_a_robot_steers_to_a_carrot_ahead_of_its_projection_on_the_planned_segment():
+    """Off the segment it is pulled back onto it, towards the target, not straight at the target."""
+    state = central.CentralRobotState(1, np.array([4.0, 0.0]), np.array([0.0, 0.0]), np.zeros((2, 2, 1)))
+    pose = np.array([1.0, 0.5])  # 1 m along the segment, 0.5 m beside it
+    _, v, _ = central.central_step(state, 0.0, pose, [], max_speed=10.0, gain=2.0, lookahead=0.3)
+    np.testing.assert_allclose(v, 2.0 * (np.array([1.3, 0.0]) - pose))
+    behind = np.array([-1.0, 0.0])  # before the segment's start: projected onto its start
+    _, v, _ = central.central_step(state, 0.0, behind, [], max_speed=10.0, gain=2.0, lookahead=0.3)
+    np.testing.assert_allclose(v, 2.0 * (np.array([0.3, 0.0]) - behind))
+
+
+def test_a_robot_starts_at_waypoint_zero_holding_its_start_and_its_state_is_frozen():
+    state = central.central_initial(1, np.array([2.0, 3.0]), n=3, k=1)
+    assert state.waypoint == 0 and state.target.tolist() == [2.0, 3.0] and not state.alpha.any()
+    with pytest.raises(AttributeError):
+        state.waypoint = 1  # type: ignore[misc]

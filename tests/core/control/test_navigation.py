@@ -271,3 +271,12 @@ def test_a_source_that_hears_nobody_halts() -> None:
     relay = CommTerm(np.zeros((0, 1)), np.zeros((0, 1)), relay_flows, 3, FINK)
     c = communication_obstacle(np.zeros(2), nobody, relay, P.tolerance_e)
     assert c is not None and c[0] == pytest.approx(P.tolerance_e)  # a relay may still move
+
+
+def test_a_wall_of_zero_length_is_a_point_obstacle():
+    """A degenerate segment (a == b) is the distance to its point, never 0/0."""
+    from commsnav.core.control.navigation import segment_obstacle
+
+    d, grad = segment_obstacle(np.array([1.0, 1.0]), np.array([1.0, 1.0]))(np.array([4.0, 5.0]))
+    assert d == pytest.approx(5.0)
+    np.testing.assert_allclose(grad, [0.6, 0.8])
