@@ -113,7 +113,7 @@ def segment_crossings(p: FloatArray, q: FloatArray, walls: FloatArray, weights: 
     denom = r[..., 0] * s[:, 1] - r[..., 1] * s[:, 0]
     t_num = ap[..., 0] * s[:, 1] - ap[..., 1] * s[:, 0]
     u_num = ap[..., 0] * r[..., 1] - ap[..., 1] * r[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # masked by the denom test
         t = t_num / denom
         u = u_num / denom
     hit = (np.abs(denom) > 1e-12) & (t >= 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
