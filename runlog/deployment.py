@@ -182,18 +182,14 @@ def _team_meta(
     a_min = [float(f["a_min"]) for f in first["flows"]]
     window = float(first.get("window", 2.0))
     task_index = ids.index(str(first["task_robot"]))
-    outcome: dict[str, Any] = {
-        "task_done": False, "time_to_goal": None, "duration": float(t[-1]), "collisions": 0,
+    done = _task_done_at(first, t, positions)
+    outcome: dict[str, Any] = {} if done is None else {  # no mission to judge the task: no outcome
+        "task_done": math.isfinite(done), "time_to_goal": done if math.isfinite(done) else None,
+        "duration": float(t[-1]), "collisions": 0,
         "sensing_distance": metrics.path_length(positions[:, task_index]),
         "flows": [asdict(metrics.flow_statistics(t, rates[:, f], a_min[f], window, lab))
                   for f, lab in enumerate(labels)],
     }
-    done = _task_done_at(first, t, positions)
-    if done is not None:
-        outcome["task_done"] = math.isfinite(done)
-        outcome["time_to_goal"] = done if math.isfinite(done) else None
-    else:
-        outcome = {}
     meta = {key: v for key, v in first.items() if key not in PER_ROBOT and key not in ("robot", "role")}
     last = routes.at(float(routes.t[-1]), len(ids), len(labels)) if len(routes.t) else None
     meta.update(
