@@ -139,8 +139,7 @@ def run_base(
         if base.stop_requested.is_set():
             base.send_stop_now()
             return RunResult("stopped", base=base)
-        t0 = base.start(lead, base.stop_requested)
-        agent = Agent(
+        agent = Agent(  # built before the countdown: its first round is at mission time 0
             mission,
             plans[index],
             robot,
@@ -157,6 +156,7 @@ def run_base(
         base.agent = agent
         if on_agent is not None:
             on_agent(agent)
+        t0 = base.start(lead, base.stop_requested)
         if base.stop_requested.is_set():
             base.send_stop_now()
         return _run(agent, duration, stop, t0, base)
