@@ -8,53 +8,25 @@ call it, and whether it holds (None when the runs needed are missing).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from typing import Any
 
 import numpy as np
+from claim import Claim, a_min, missing
+from patrol_claims import patrol_claims
 
 from commsnav.core import metrics
 from commsnav.runlog.analysis import (
     RunSet,
-    below_near,
     event_intervals,
-    patrol_laps,
     rate_by_distance,
 )
 from commsnav.runlog.reader import TrialLog
 
 DIVERGE = 0.10  # mean |rate difference| that counts as two runs diverging
 MARGINAL = 0.15  # a mean rate within this of a_min is "marginally meeting the requirement"
-NEAR_A = 6.0  # m: "near A" (A to D, the nearest other location, is 6.75 m)
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One claim of the paper and what the runs say about it."""
-
-    id: str
-    section: str
-    claim: str
-    paper: str
-    measured: str
-    criterion: str
-    holds: bool | None
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain data for JSON."""
-        return asdict(self)
-
-
-def _missing(cid: str, section: str, claim: str, paper: str, why: str) -> Claim:
-    return Claim(cid, section, claim, paper, f"not measured: {why}", "-", None)
 
 
 def _run(runs: list[RunSet], mission: str) -> RunSet | None:
     return next((r for r in runs if r.mission_name == mission), None)
-
-
-def _a_min(trials: list[TrialLog]) -> float:
-    return float(trials[0].a_min[0])
 
 
 def band_above(corner: RunSet) -> Claim:
@@ -63,7 +35,7 @@ def band_above(corner: RunSet) -> Claim:
     prof = rate_by_distance(h)
     ok = prof.where()
     lower = (prof.mean - prof.sd)[ok]
-    a = _a_min(h)
+    a = a_min(h)
     worst = int(np.argmin(lower))
     share = float(np.mean(lower >= a))
     return Claim(
@@ -91,7 +63,7 @@ def narrower_band(corner: RunSet) -> Claim:
 def diverge_at_12m(corner: RunSet) -> Claim:
     """4.1: after ~12 m the centralized rate drops to marginal, the hybrid's stays well above."""
     ph, pc = rate_by_distance(corner.of("hybrid")), rate_by_distance(corner.of("centralized"))
-    a = _a_min(corner.of("hybrid"))
+    a = a_min(corner.of("hybrid"))
     after_h = float(np.nanmean(ph.mean[ph.where(12.0)]))
     after_c = float(np.nanmean(pc.mean[pc.where(12.0)]))
     before_c = float(np.nanmean(pc.mean[pc.where(2.0, 12.0)]))
@@ -247,7 +219,7 @@ def stall_claims(stall: RunSet, base: RunSet, tag: str = "4.2") -> list[Claim]:
     sc, sh = _stall_stats(stall, base, "centralized"), _stall_stats(stall, base, "hybrid")
     name = "" if stall.mission_name == "levine-stall" else f"[{stall.mission_name}] "
     if sc is None and sh is None:
-        return [_missing(tag, "4.2", f"{name}stall vs no stall", "Fig. 1d/1e", "no paired stall runs")]
+        return [missing(tag, "4.2", f"{name}stall vs no stall", "Fig. 1d/1e", "no paired stall runs")]
 
     def when(s: dict[str, float]) -> str:
         return (f"stall {s['start']:.0f}-{s['start'] + s['length']:.0f} s in the log, the no-stall run "
@@ -299,76 +271,6 @@ def stall_claims(stall: RunSet, base: RunSet, tag: str = "4.2") -> list[Claim]:
     return out
 
 
-def patrol_claims(patrol: RunSet) -> list[Claim]:
-    """5: laps completed, support stations B, C, D, rate above a_min except near A."""
-    trials = patrol.of("hybrid") or patrol.trials
-    mission = patrol.mission
-    assert mission is not None and mission.spec.task.patrol is not None
-    spec = mission.spec.task.patrol
-    done = sum(bool(t.meta.get("outcome", {}).get("task_done")) for t in trials)
-    laps = patrol_laps(trials, mission)
-    out = [Claim("5-a", "5", f"The leader completes all {spec.laps} laps while the network holds",
-                 f"{spec.laps} laps of A, B, C, D, E, B, C",
-                 f"task done in {done}/{len(trials)} trial(s); {laps.complete} complete laps from "
-                 f"{spec.sequence[0]} back to {spec.sequence[0]} in the logs ({trials[0].t[-1]:.0f} s)",
-                 "every trial's task_done", bool(done == len(trials)))]
-    names = [n for n in mission.map.locations if n in spec.sequence]
-    where, ok, moved = [], True, []
-    for i, robot in enumerate(mission.spec.robots):
-        if robot.role != "support":
-            continue
-        pts = np.concatenate([t.positions[len(t.t) // 4:, i] for t in trials])
-        station = np.median(pts, axis=0)
-        dist = {n: float(np.linalg.norm(station - np.asarray(mission.point(n)))) for n in names}
-        near = min(dist, key=lambda n: dist[n])
-        where.append((near, dist[near], robot.id))
-        moved.append(np.mean([metrics.path_length(t.positions[len(t.t) // 4:, i]) for t in trials]))
-    got = sorted(n for n, _, _ in where)
-    ok = got == ["B", "C", "D"] and all(d < 1.5 for _, d, _ in where)
-    out.append(Claim(
-        "5-b", "5", "The planner stations the three support robots at B, C and D",
-        "text of 5", ", ".join(f"{rid} at {n} ({d:.1f} m off)" for n, d, rid in where)
-        + f"; support robots travel {np.mean(moved):.1f} m each after the first quarter of the run",
-        "stations nearest B, C, D, each within 1.5 m", bool(ok)))
-    prof = laps.profile
-    ok_bins = prof.where()
-    a = _a_min(trials)
-    mean_share = float(np.mean(prof.mean[ok_bins] >= a))
-    band_share = float(np.mean((prof.mean - prof.sd)[ok_bins] >= a))
-    out.append(Claim(
-        "5-c", "5", "Along the lap the mean rate, and even the one-sigma band, stay above a_min",
-        "Fig. 2b: mean and 1 σ band above the red line (except at A)",
-        f"mean >= a_min in {100 * mean_share:.0f}% and mean - 1σ >= a_min in {100 * band_share:.0f}% of "
-        f"the lap's {ok_bins.sum()} 0.5 m bins ({laps.laps} laps)",
-        "mean in >= 95% and band in >= 90% of the bins", bool(mean_share >= 0.95 and band_share >= 0.90)))
-    first = np.asarray(mission.point(spec.sequence[0]))
-    total = near = 0.0
-    for t in trials:
-        keep = t.t >= t.window
-        w = metrics.sample_durations(t.t) * keep * (t.rates[:, 0] < t.a_min[0])
-        d = np.linalg.norm(t.positions[:, t.task_index] - first, axis=1)
-        total += float(w.sum())
-        near += float(w[d <= NEAR_A].sum())
-    share = near / total if total > 0 else float("nan")
-    span = float(sum(t.t[-1] - t.window for t in trials))
-    by_place: dict[str, float] = {}
-    for t in trials:
-        for name, sec in below_near(t, mission).get(t.labels[0], {}).items():
-            by_place[name] = by_place.get(name, 0.0) + sec
-    ranked = sorted(by_place.items(), key=lambda kv: -kv[1])
-    split = ", ".join(f"{n} {100 * v / total:.0f}%" for n, v in ranked)
-    out.append(Claim(
-        "5-d", "5",
-        f"The only place the rate falls below a_min is near {spec.sequence[0]}, where the routing "
-        "must re-converge", f"Fig. 2a/2b: the minimum rate is not maintained at {spec.sequence[0]}",
-        f"below a_min {total:.1f} s of {span:.0f} s ({100 * total / max(span, 1e-9):.2f}%)"
-        + (f"; {100 * share:.0f}% of it within {NEAR_A:g} m of {spec.sequence[0]}; by nearest location: "
-           f"{split}" if total > 0 else ""),
-        f">= 80% of the time below a_min within {NEAR_A:g} m of {spec.sequence[0]} (and some there)",
-        bool(total > 0 and share >= 0.8)))
-    return out
-
-
 def all_claims(runs: list[RunSet], patrol_problem: str | None = None) -> list[Claim]:
     """Every claim, from the runs of levine-corner, levine-stall and levine-patrol."""
     corner, stall = _run(runs, "levine-corner"), _run(runs, "levine-stall")
@@ -377,20 +279,20 @@ def all_claims(runs: list[RunSet], patrol_problem: str | None = None) -> list[Cl
     checks: list[Callable[[RunSet], Claim]] = [band_above, narrower_band, diverge_at_12m, both_reach_goal,
                                                paths_vary, distributed_stuck]
     if corner is None:
-        claims.append(_missing("4.1", "4.1", "system comparison", "Fig. 1c", "no levine-corner run"))
+        claims.append(missing("4.1", "4.1", "system comparison", "Fig. 1c", "no levine-corner run"))
     else:
         claims += [check(corner) for check in checks]
     if stall is not None and corner is not None:
         claims += stall_claims(stall, corner)
     else:
-        claims.append(_missing("4.2", "4.2", "dynamic response", "Fig. 1d/1e", "no levine-stall run"))
+        claims.append(missing("4.2", "4.2", "dynamic response", "Fig. 1d/1e", "no levine-stall run"))
     variant = _run(runs, "levine-stall-support3")
     if variant is not None and corner is not None:
         claims += stall_claims(variant, corner, "4.2'")
     if patrol is not None and patrol.mission is not None:
         claims += patrol_claims(patrol)
     else:
-        claims.append(_missing("5", "5", "patrol", "Fig. 2", patrol_problem or "no levine-patrol run"))
+        claims.append(missing("5", "5", "patrol", "Fig. 2", patrol_problem or "no levine-patrol run"))
     return claims
 
 
