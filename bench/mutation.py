@@ -70,6 +70,8 @@ TARGETS: dict[str, list[str]] = {
     "core/control/routing_objective.py": ["tests/core/control/test_routing_objective.py",
                                           "tests/core/control/test_dual_routing.py"],
     "core/routing/circulation.py": ["tests/core/test_routing_circulation.py"],
+    "core/channel.py": ["tests/core/test_channel.py", "tests/core/sim/test_fading.py"],
+    "core/kinematics.py": ["tests/drivers/test_kinematics.py"],
 }
 
 

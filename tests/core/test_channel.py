@@ -99,3 +99,45 @@ def test_a_wall_between_two_robots_costs_rate(model):
     m1, _ = walled.matrices(pos)
     assert m1[0, 1] < m0[0, 1]
     assert m1[0, 2] == pytest.approx(m0[0, 2])
+
+
+budgets = st.sampled_from([
+    FinkChannel(), FinkChannel(l0_dbm=-43.0, path_loss_exponent=3.0), FinkChannel(wall_loss_db=6.0),
+    PolynomialChannel(), PolynomialChannel(l=1.0, u=8.0, path_loss_exponent=3.1, wall_loss_db=5.0),
+])
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.floats(0.2, 40), st.integers(0, 3), st.floats(0.0, 12.0), budgets)
+def test_the_rate_at_a_links_own_snr_is_its_rate(d, walls, extra, model):
+    """The medium's interference rule rests on mean_at_sinr(SNR) == rate_of: a wrong half-rate
+    distance, noise floor or log in either half would give every interference-free link of the
+    simulated medium another rate than the planner's model."""
+    dist, crossed = np.array([d]), np.array([float(walls)])
+    snr = 10.0 ** (model.snr_db(dist, crossed, extra) / 10.0)
+    mean, _ = model.rate_of(dist, crossed, extra)
+    np.testing.assert_allclose(model.mean_at_sinr(snr), mean, atol=1e-9)
+
+
+def test_polynomial_half_rate_distance_has_the_m1_half_rate_snr():
+    """d50 = (l + u) / 2 sits at 10 log10(erfinv(0.5)^2) = -6.43 dB, and every 10 n dB of SNR
+    is a decade of distance (the log-distance budget of the class docstring)."""
+    poly = PolynomialChannel(l=2.0, u=12.0, path_loss_exponent=3.0)
+    snr = poly.snr_db(np.array([7.0, 70.0, 0.7]), np.zeros(3))
+    np.testing.assert_allclose(snr, [-6.430792869575641, -36.430792869575641, 23.569207130424359], atol=1e-9)
+    half = FinkChannel().mean_at_sinr(np.array([10 ** (-0.6430792869575641)]))[0]
+    assert half == pytest.approx(0.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("walls,extra", [(1.0, 0.0), (2.0, 0.0), (0.0, 7.5), (1.0, 3.0)])
+def test_polynomial_wall_loss_is_an_effective_distance(walls, extra):
+    """A loss of L dB stretches the distance by 10^(L / (10 n)): the rate behind walls (or an
+    extra loss) equals the rate in free space at that distance."""
+    n, wall_db = 2.52, 6.0
+    poly = PolynomialChannel(wall_loss_db=wall_db, path_loss_exponent=n)
+    d = np.array([4.0, 6.0, 9.0])
+    behind, _ = poly.rate_of(d, np.full(3, walls), extra)
+    stretched = d * 10.0 ** ((wall_db * walls + extra) / (10.0 * n))
+    free, _ = poly.rate_of(stretched, np.zeros(3))
+    np.testing.assert_allclose(behind, free, atol=1e-12)
+    assert np.all(behind < poly.rate_of(d, np.zeros(3))[0])

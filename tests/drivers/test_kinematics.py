@@ -9,7 +9,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from commsnav.core.kinematics import (
+    centre_pose,
     integrate_odometry,
+    point_of,
     point_to_unicycle,
     saturate_wheels,
     unicycle_to_point,
@@ -90,3 +92,29 @@ def test_wiring_parse_and_map():
     for bad in ("m1", "m1,m1", "m1,m3", "left,right"):
         with pytest.raises(ValueError):
             Wiring.parse(bad)
+
+
+@given(
+    st.lists(
+        st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(-math.pi, math.pi)), min_size=1, max_size=6
+    ),
+    st.floats(0.01, 0.5),
+)
+def test_controlled_point_is_offset_ahead_and_centre_pose_inverts_it(poses, offset):
+    """P is ``offset`` ahead of the axle centre along the heading (a sign, sin/cos or index slip
+    would put every robot's controlled point, and so its discs and links, somewhere else), and
+    centre_pose maps a batch of points back to their poses."""
+    pose = np.array(poses)
+    point = point_of(pose, offset)
+    assert point.shape == (len(poses), 2)
+    heading = np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=-1)
+    np.testing.assert_allclose(point - pose[:, :2], offset * heading, atol=1e-9)
+    back = centre_pose(point, pose[:, 2], offset)
+    assert back.shape == (len(poses), 3)
+    np.testing.assert_allclose(back, pose, atol=1e-9)
+
+
+def test_controlled_point_of_a_robot_facing_north():
+    np.testing.assert_allclose(point_of(np.array([1.0, 2.0, math.pi / 2]), 0.1), [1.0, 2.1], atol=1e-12)
+    back = centre_pose(np.array([[1.0, 2.1]]), math.pi / 2, 0.1)
+    np.testing.assert_allclose(back, [[1.0, 2.0, math.pi / 2]], atol=1e-12)
