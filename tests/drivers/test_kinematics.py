@@ -96,7 +96,9 @@ def test_wiring_parse_and_map():
 
 @given(
     st.lists(
-        st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(-math.pi, math.pi)), min_size=1, max_size=6
+        st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(-math.pi, math.pi)),
+        min_size=1,
+        max_size=6,
     ),
     st.floats(0.01, 0.5),
 )
