@@ -47,6 +47,27 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("cli", "core", "deploy", "drivers", "maps", "missions", "runlog")
 
+# the dual routing's tests that take seconds (its hypothesis chains and the levine-corner
+# formations of test_routing_objective.py take minutes per mutant)
+_DUAL = "tests/core/control/test_dual_routing.py::"
+DUAL_ROUTING_FAST: list[str] = [
+    "tests/core/control/test_dual_routing_direct.py",
+    "tests/core/control/test_routing_objective_direct.py",
+    *(_DUAL + name for name in (
+        "test_capped_simplex_projection_is_the_euclidean_projection",
+        "test_margin_target_solves_u_prime_equals_lambda",
+        "test_dual_step_is_pure_and_uses_only_the_inbox",
+        "test_destination_keeps_zero_dual_and_never_forwards",
+        "test_stale_neighbour_is_used_then_dropped",
+        "test_link_rates_from_the_channel_and_cached_positions",
+        "test_converges_to_the_centralised_optimum_of_problem_10",
+        "test_two_flows_converge_to_the_centralised_optimum",
+        "test_corridor_chain_reconverges_within_100_rounds_after_links_change",
+        "test_scaled_step_beats_the_constant_step",
+        "test_infeasible_formation_keeps_bounded_duals_and_reports_shortfall",
+    )),
+]
+
 # module -> the tests that guard it (kept small: every mutant runs them once, stopping at the
 # first failure).
 TARGETS: dict[str, list[str]] = {
@@ -67,8 +88,8 @@ TARGETS: dict[str, list[str]] = {
     "core/control/centralized.py": ["tests/core/control/test_centralized.py"],
     "core/control/navigation.py": ["tests/core/control/test_navigation.py",
                                    "tests/core/control/test_obstacle_margin.py"],
-    "core/control/routing_objective.py": ["tests/core/control/test_routing_objective.py",
-                                          "tests/core/control/test_dual_routing.py"],
+    "core/control/routing_objective.py": DUAL_ROUTING_FAST,
+    "core/control/dual_routing.py": DUAL_ROUTING_FAST,
     "core/routing/circulation.py": ["tests/core/test_routing_circulation.py"],
 }
 
