@@ -33,7 +33,7 @@ from commsnav.core.control.routing_objective import (
     margin_target,
     preconditioner,
 )
-from commsnav.core.routing import Flow
+from commsnav.core.routing import Flow, RoutingSolver, RoutingSpec
 from commsnav.core.routing.utility_oracle import solve_utility_problem
 
 STRONG = FinkChannel(l0_dbm=-43.0)
@@ -276,6 +276,19 @@ def test_three_robot_chain_converges_to_the_central_optimum(p: DualParams) -> No
     run = run_static(rates, [local_flows(flows, i) for i in range(3)], p, 400)
     np.testing.assert_allclose(run.margin[-1], opt.margin, atol=0.01)
     assert opt.margin[2, 0] > 0.4 + 0.05  # the source gets more than it requires
+
+
+def test_the_default_regulariser_costs_the_source_at_most_its_stated_bound() -> None:
+    """docs/reproduction.md: V = -c alpha^2 with c = 0.01 is the smallest regulariser that
+    makes the dual strictly concave; routing_objective's docstring bounds what it costs the
+    source: at most c N (1 - a_min + e_u) / w = 0.021 here below the expected-value SOCP's
+    margin. Protects: a default objective that gives the source less (a larger c or w)."""
+    rates = STRONG.matrices(TRIO)[0]
+    flows = (Flow(2, 0, 0.4),)
+    lp = RoutingSolver(RoutingSpec(3, flows, confidence=0.8)).solve(rates, np.zeros_like(rates))
+    assert lp.feasible
+    run = run_static(rates, [local_flows(flows, i) for i in range(3)], DualParams(), 400)
+    assert run.margin[-1, 2, 0] >= 0.4 + lp.slack - 0.021 - 0.01
 
 
 def test_run_static_silences_inactive_robots_and_unheard_links() -> None:

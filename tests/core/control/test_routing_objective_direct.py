@@ -140,10 +140,12 @@ def test_hessian_diagonal_is_the_slope_of_the_dual_gradient(seed: int) -> None:
     rates = rng.uniform(0.3, 1.0, (n, n))
     np.fill_diagonal(rates, 0.0)
     flows = (Flow(3, 0, 0.3),) if seed % 2 else (Flow(2, 0, 0.3),)
-    p = DualParams(c=0.05 + 0.1 * seed, relay_w=0.5 if seed % 3 == 0 else 0.0)
+    p = DualParams(c=0.05 + 0.1 * seed, w=0.5, relay_w=0.5 if seed % 3 == 0 else 0.0)
     dest = np.array([f.destination for f in flows])
     lam = rng.uniform(0.5, 3.0, (n, 1))
     lam[dest[0]] = 0.0
+    # robot i's own dual: the target is free (a_min < a* < 1) at seeds 0 and 3, with lam < 1
+    lam[i] = [0.8, 0.7, 1.5, 0.9, 2.5, 0.6][seed]
     fl = local_flows(flows, i)
 
     def gradient(li: float) -> float:
