@@ -90,6 +90,10 @@ TARGETS: dict[str, list[str]] = {
                                    "tests/core/control/test_obstacle_margin.py"],
     "core/control/routing_objective.py": DUAL_ROUTING_FAST,
     "core/control/dual_routing.py": DUAL_ROUTING_FAST,
+    "core/routing/utility_oracle.py": ["tests/core/test_utility_oracle.py",
+                                       "tests/core/control/test_dual_routing_direct.py",
+                                       _DUAL + "test_converges_to_the_centralised_optimum_of_problem_10",
+                                       _DUAL + "test_two_flows_converge_to_the_centralised_optimum"],
     "core/routing/circulation.py": ["tests/core/test_routing_circulation.py"],
 }
 
