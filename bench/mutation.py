@@ -83,6 +83,8 @@ TARGETS: dict[str, list[str]] = {
                                "tests/core/test_routing_checks.py"],
     "core/control/controller.py": ["tests/core/control/test_controller.py",
                                    "tests/core/control/test_obstacle_margin.py"],
+    "core/control/rates.py": ["tests/core/control/test_rates.py",
+                              "tests/core/control/test_obstacle_margin.py"],
     "core/control/learnt_rates.py": ["tests/core/control/test_learnt_rates.py"],
     "core/control/curator.py": ["tests/core/control/test_curator.py"],
     "core/control/centralized.py": ["tests/core/control/test_centralized.py"],
