@@ -185,3 +185,23 @@ def test_neighbour_messages_keep_their_format_and_bad_bodies_are_refused():
             decode_body(0, bad, 5, 1)
     with pytest.raises(CodecError):
         decode_body(0, cmd, 4, 1)  # another team's shape
+
+
+def test_a_receiver_that_expects_the_teams_shape_decodes_it_and_refuses_others():
+    """Protects: the expected-shape check inverted for K (a matching message refused)."""
+    msg = NeighbourMessage(1, 2.0, np.array([1.0, 2.0]), np.array([0.5, 0.25]), np.zeros((3, 2)))
+    body = encode_message(msg)
+    assert same(decode_message(1, body, n=3, k=2), msg)
+    assert same(decode_body(1, body, 3, 2), msg)
+    for n, k in ((3, 1), (3, 3), (2, 2)):
+        with pytest.raises(CodecError, match="expected N"):
+            decode_message(1, body, n=n, k=k)
+
+
+def test_a_body_shorter_than_its_header_is_a_codec_error():
+    """Protects: a truncated body reaching struct.unpack (a struct.error the radio's receive
+    loop does not catch) instead of a CodecError."""
+    body = encode_message(NeighbourMessage(0, 0.0, np.zeros(2), np.zeros(1), np.zeros((3, 1))))
+    for size in range(1, 10):
+        with pytest.raises(CodecError, match="shorter than its header"):
+            decode_message(0, body[:size])
