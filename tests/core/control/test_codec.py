@@ -205,3 +205,27 @@ def test_a_body_shorter_than_its_header_is_a_codec_error():
     for size in range(1, 10):
         with pytest.raises(CodecError, match="shorter than its header"):
             decode_message(0, body[:size])
+
+
+def test_a_late_chunk_is_stale_also_late_in_a_mission():
+    """A chunk far behind the newest, from a sender heard 0.5 s ago, is a late chunk (not a
+    restart) at any mission time. Protects: the silence measured as now + heard."""
+    msg = NeighbourMessage(0, 1.0, np.zeros(2), np.zeros(1), np.zeros((3, 1)))
+    r = Reassembler(team=1, window=8, max_age=1.0)
+    assert r.push(encode_chunks(msg, 500, 1)[0], 100.0) is not None
+    assert r.push(encode_chunks(msg, 3, 1)[0], 100.5) is None and r.stats.stale == 1
+    assert r.push(encode_chunks(msg, 3, 1)[0], 102.0) is not None  # 1.5 s of silence: restart
+
+
+def test_bad_indices_and_sizes_are_codec_errors_that_say_what_was_expected():
+    """Protects: an index outside 0..255 reaching struct.pack (a struct.error, not a CodecError)
+    and an error that names the wrong expected size."""
+    for robot in (-1, 256):
+        with pytest.raises(CodecError, match="robot"):
+            encode_body(PositionReport(robot, 0.0, np.zeros(2)))
+        with pytest.raises(CodecError, match="robot"):
+            encode_body(CoordinatorCommand(robot, 0, np.zeros(2), np.zeros(2), np.zeros((3, 2))))
+    cmd = encode_body(CoordinatorCommand(1, 2, np.zeros(2), np.zeros(2), np.zeros((3, 2))))
+    assert len(cmd) == 23 + 4 * 3 * 2
+    with pytest.raises(CodecError, match=f"command of {len(cmd) - 1} bytes, expected {len(cmd)}"):
+        decode_body(0, cmd[:-1])
