@@ -129,3 +129,32 @@ def test_an_infeasible_requirement_gives_nan_and_the_solvers_status() -> None:
     assert opt.status not in ("optimal", "optimal_inaccurate")
     assert np.isnan(opt.alpha).all() and np.isnan(opt.margin).all()
     assert opt.alpha.shape == (4, 4, 1) and opt.margin.shape == (4, 1)
+
+
+@pytest.mark.parametrize("margin_utility", [True, False])
+def test_a_single_link_has_the_closed_form_optimum(margin_utility: bool) -> None:
+    """Robot 1 streams to robot 0 over one link of rate R: maximise w log(alpha R - shift) -
+    c alpha^2, whose stationary point is the root of 2cR alpha^2 - 2c shift alpha - wR = 0
+    (interior here: R = 0.8, c = 2, w = 1). Protects: the shift (a_min - e_u, or -e_u without
+    margin_utility), the weights and V's coefficient."""
+    rates = np.array([[0.0, 0.8], [0.8, 0.0]])
+    r, c, w, a_min, e_u = 0.8, 2.0, 1.0, 0.2, 0.1
+    shift = (a_min if margin_utility else 0.0) - e_u
+    alpha = (2 * c * shift + math.sqrt(4 * c**2 * shift**2 + 8 * c * w * r**2)) / (4 * c * r)
+    assert a_min / r < alpha < 1.0  # neither the requirement nor the airtime binds
+    opt = solve_utility_problem(rates, (Flow(1, 0, a_min),), c=c, w=w, relay_w=0.0, e_u=e_u,
+                                margin_utility=margin_utility)
+    assert opt.status == "optimal"
+    assert opt.alpha[1, 0, 0] == pytest.approx(alpha, abs=1e-4)  # Clarabel: ~1e-5
+    assert opt.margin[1, 0] == pytest.approx(alpha * r, abs=1e-4)
+
+
+def test_a_flow_towards_a_robot_other_than_0_keeps_its_relays_in_balance() -> None:
+    """The in-term of eq. 1 is dropped at the flow's destination only (robot 3 here), not at
+    every robot below it. Protects: ``!=`` on the destination turned into an order."""
+    rates = STRONG.matrices(CHAIN)[0]
+    flows = (Flow(0, 3, 0.3),)
+    opt = solve_utility_problem(rates, flows, c=0.01, w=1.0, relay_w=0.0, e_u=0.1)
+    assert opt.status == "optimal"
+    assert feasible(opt.alpha, rates, flows)
+    np.testing.assert_allclose(opt.margin, margins_loops(opt.alpha, rates, flows), atol=1e-6)

@@ -8,6 +8,7 @@ With tests/core/control/test_routing_objective_direct.py the mutation subset of
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -213,6 +214,18 @@ def test_momentum_adds_the_last_move_unless_restart_drops_it_after_an_overshoot(
         restart = dual_step(s, 2, inbox, RATES_OUT, fl, replace(base, momentum=0.5,
                                                                 restart=True), RATES_IN)[1]
         assert restart.lam[0] == pytest.approx(plain if overshoot else heavy)
+
+
+def test_a_cold_start_step_emits_no_numpy_warnings() -> None:
+    """All duals 0 at a cold start: the Jacobi diagonal's utility term must not divide by 0
+    (np.where evaluates both branches; a warning per robot per round floods the logs).
+    Protects: the guard of lambda^2 in hessian_diagonal."""
+    fl = local_flows(FLOW1, 2)
+    s, inbox = heard_state(0.0, np.zeros((4, 1)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for flows in (fl, local_flows(FLOW1, 1)):  # the source (weight w) and a relay (0)
+            dual_step(s, 2, inbox, RATES_OUT, flows, DualParams(relay_w=0.0), RATES_IN)
 
 
 def test_links_at_or_below_link_min_are_not_used() -> None:

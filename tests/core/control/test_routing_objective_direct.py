@@ -129,7 +129,7 @@ def network_rows(lam: np.ndarray, rates: np.ndarray, c: float, dest: np.ndarray)
     return alpha
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(8))
 def test_hessian_diagonal_is_the_slope_of_the_dual_gradient(seed: int) -> None:
     """hessian_diagonal (from local data: own row, the neighbours' slopes, the target) equals
     the finite-difference derivative of robot i's dual gradient a_i(alpha(lam)) - a*(lam) in
@@ -144,8 +144,9 @@ def test_hessian_diagonal_is_the_slope_of_the_dual_gradient(seed: int) -> None:
     dest = np.array([f.destination for f in flows])
     lam = rng.uniform(0.5, 3.0, (n, 1))
     lam[dest[0]] = 0.0
-    # robot i's own dual: the target is free (a_min < a* < 1) at seeds 0 and 3, with lam < 1
-    lam[i] = [0.8, 0.7, 1.5, 0.9, 2.5, 0.6][seed]
+    # robot i's own dual: the target is free (a_min < a* < 1) at seeds 0 and 3, with lam < 1;
+    # at seed 6 the source's target is clipped at a_min (no utility curvature there)
+    lam[i] = [0.8, 0.7, 1.5, 0.9, 2.5, 0.6, 20.0, 30.0][seed]
     fl = local_flows(flows, i)
 
     def gradient(li: float) -> float:
