@@ -68,3 +68,15 @@ def test_opener_counts_forged_replayed_malformed_and_own_frames():
     own = FrameOpener(KEY, 5)
     assert own.check(frames[4], own=1, own_seq=sealer.seq)[0] == "replayed"  # our own frame played back
     assert opener.counters.as_dict() == {"accepted": 6, "malformed": 1, "bad_tag": 1, "replayed": 1}
+
+
+def test_a_sealer_counts_up_from_its_first_number_by_one_per_frame():
+    """The module's replay rule: a sender starts its counter at the wall clock in ms and adds 1
+    per frame, so a restart begins above every number used before; the counter is u48.
+    Protects: a counter that starts elsewhere (a restart could then land on used numbers)."""
+    sealer = FrameSealer(KEY, 5, sender=1, first_seq=1_000)
+    assert sealer.seq == 1_000
+    seqs = [unseal(KEY, 5, sealer.seal(2, b"")).seq for _ in range(3)]
+    assert seqs == [1_001, 1_002, 1_003] and sealer.seq == 1_003
+    wrapped = FrameSealer(KEY, 5, sender=1, first_seq=(1 << 48) + 7)
+    assert wrapped.seq == 7 and unseal(KEY, 5, wrapped.seal(2, b"")).seq == 8
