@@ -251,6 +251,11 @@ def faulty_run(short_plan, tmp_path_factory):
         killed_rows = rows(out / "relay" / "log.csv")
         time.sleep(1.0)
         reh.spawn("relay")
+        # The base goes silent only once the relay has rejoined (it logs rounds again): a robot
+        # restarted while the base is off the air never gets its plan back and waits, which is
+        # right, but is not what this rehearsal is about (with 20 % loss and a slow start the
+        # rejoin can take longer than the ten seconds to mission time 15).
+        assert wait_until(lambda: len(rows(out / "relay" / "log.csv")) > len(killed_rows), 40)
         assert wait_until(lambda: mission_time(reh) >= 15.0, 40)
         silent_from = mission_time(reh)
         reh.team.radios["ap"].silent = True  # the base station goes off the air
