@@ -70,6 +70,13 @@ TARGETS: dict[str, list[str]] = {
     "core/control/routing_objective.py": ["tests/core/control/test_routing_objective.py",
                                           "tests/core/control/test_dual_routing.py"],
     "core/routing/circulation.py": ["tests/core/test_routing_circulation.py"],
+    "core/sim/transport.py": ["tests/core/sim/test_transport.py", "tests/core/sim/test_transport_frames.py"],
+    "core/sim/events.py": ["tests/core/sim/test_events.py"],
+    "core/sim/fading.py": ["tests/core/sim/test_fading.py"],
+    "core/sim/radio.py": ["tests/core/sim/test_medium.py", "tests/core/sim/test_transport.py"],
+    "core/sim/mesh.py": ["tests/core/sim/test_medium.py", "tests/core/sim/test_transport.py"],
+    "core/sim/truth.py": ["tests/core/sim/test_world.py"],
+    "core/sim/bodies.py": ["tests/core/sim/test_world.py"],
 }
 
 
