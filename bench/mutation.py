@@ -73,8 +73,10 @@ TARGETS: dict[str, list[str]] = {
     "core/sim/transport.py": ["tests/core/sim/test_transport.py", "tests/core/sim/test_transport_frames.py"],
     "core/sim/events.py": ["tests/core/sim/test_events.py"],
     "core/sim/fading.py": ["tests/core/sim/test_fading.py"],
-    "core/sim/radio.py": ["tests/core/sim/test_medium.py", "tests/core/sim/test_transport.py"],
-    "core/sim/mesh.py": ["tests/core/sim/test_medium.py", "tests/core/sim/test_transport.py"],
+    "core/sim/radio.py": ["tests/core/sim/test_radio.py", "tests/core/sim/test_medium.py",
+                          "tests/core/sim/test_transport.py"],
+    "core/sim/mesh.py": ["tests/core/sim/test_mesh.py", "tests/core/sim/test_medium.py",
+                         "tests/core/sim/test_transport.py"],
     "core/sim/truth.py": ["tests/core/sim/test_world.py"],
     "core/sim/bodies.py": ["tests/core/sim/test_world.py"],
 }
