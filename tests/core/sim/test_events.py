@@ -131,3 +131,30 @@ def test_resolve_time_triggers_and_coordinate_points():
             robot=4, robot_id="sensing", kind="motor_stall", point=(4.0, 2.0), within=0.5, duration=5.0
         ),
     )
+
+
+def test_a_stall_notice_says_started_with_its_duration_and_the_end_notice_says_ended():
+    """Guards the log text: the start and end of a stall must not be swapped or merged."""
+    ev = (ResolvedEvent(robot=0, robot_id="r0", kind="motor_stall", at_time=0.5, duration=1.5),)
+    _, _, _, notices = simulate(ev, still(2), 60)
+    start, end = notices
+    assert "started" in start.text and "lasts 1.5 s" in start.text and "ended" not in start.text
+    assert "ended" in end.text and "started" not in end.text
+    assert (start.phase, end.phase) == ("start", "end")
+
+
+def test_notices_are_values_that_cannot_be_changed_after_logging():
+    """A notice handed to the log is frozen (and hashable): nobody can rewrite what was logged."""
+    ev = (ResolvedEvent(robot=0, robot_id="r0", kind="failure", at_time=0.0),)
+    _, _, _, (notice,) = simulate(ev, still(1), 2)
+    with pytest.raises(AttributeError):
+        notice.t = 5.0  # type: ignore[misc]
+    assert len({notice, notice}) == 1
+
+
+@pytest.mark.parametrize("robot", [-1, 2])
+def test_an_event_naming_a_robot_outside_the_formation_is_an_error(robot):
+    """A negative index must not silently hit the last robot."""
+    ev = (ResolvedEvent(robot=robot, robot_id="rX", kind="failure", at_time=0.0),)
+    with pytest.raises(ValueError, match="names robot"):
+        update_events(ev, EventState.initial(1), 0.0, np.zeros((2, 2)))

@@ -141,3 +141,24 @@ def test_mean_over_seeds_is_the_model_mean_when_sigma_small():
         for seed in range(2000)
     ]
     np.testing.assert_allclose(np.mean(draws, axis=0), model, atol=0.005)
+
+
+@pytest.mark.parametrize("place", [(0.0, 0.0), (17.0, -4.0)])
+@pytest.mark.parametrize("d_over_l", [0.3, 0.7, 3.0])
+def test_every_link_length_and_place_has_zero_mean_and_sigma(place, d_over_l):
+    """Stationarity: at the origin as elsewhere, for two robots closer than the correlation
+    distance as for far ones, the loss over trials has mean 0 and std sigma (guards the random
+    phases and the normalisation of the symmetrised field)."""
+    x = np.array([place, (place[0] + d_over_l * L, place[1])])
+    v = np.array([field(2, seed).loss_db(x)[0, 1] for seed in range(1500)])
+    assert abs(v.mean()) < 0.1 * SIGMA
+    assert v.std() == pytest.approx(SIGMA, rel=0.06)
+
+
+def test_bad_field_arguments_are_refused():
+    with pytest.raises(ValueError, match="features"):
+        ShadowingField.create(3, SIGMA, L, np.random.default_rng(0), features=0)
+    with pytest.raises(ValueError, match="shape"):
+        field(3, 0).loss_db(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="shape"):
+        field(3, 0).loss_db(np.zeros((3, 3)))
