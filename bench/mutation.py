@@ -77,7 +77,7 @@ TARGETS: dict[str, list[str]] = {
                           "tests/core/sim/test_transport.py"],
     "core/sim/mesh.py": ["tests/core/sim/test_mesh.py", "tests/core/sim/test_medium.py",
                          "tests/core/sim/test_transport.py"],
-    "core/sim/truth.py": ["tests/core/sim/test_world.py"],
+    "core/sim/truth.py": ["tests/core/sim/test_truth.py", "tests/core/sim/test_world.py"],
     "core/sim/bodies.py": ["tests/core/sim/test_world.py"],
 }
 
