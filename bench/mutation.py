@@ -78,7 +78,7 @@ TARGETS: dict[str, list[str]] = {
     "core/sim/mesh.py": ["tests/core/sim/test_mesh.py", "tests/core/sim/test_medium.py",
                          "tests/core/sim/test_transport.py"],
     "core/sim/truth.py": ["tests/core/sim/test_truth.py", "tests/core/sim/test_world.py"],
-    "core/sim/bodies.py": ["tests/core/sim/test_world.py"],
+    "core/sim/bodies.py": ["tests/core/sim/test_bodies.py", "tests/core/sim/test_world.py"],
 }
 
 
