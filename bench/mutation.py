@@ -79,6 +79,7 @@ TARGETS: dict[str, list[str]] = {
                          "tests/core/sim/test_transport.py"],
     "core/sim/truth.py": ["tests/core/sim/test_truth.py", "tests/core/sim/test_world.py"],
     "core/sim/bodies.py": ["tests/core/sim/test_bodies.py", "tests/core/sim/test_world.py"],
+    "core/sim/runner.py": ["tests/core/sim/test_runner_loop.py"],
 }
 
 
