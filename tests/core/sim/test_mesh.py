@@ -81,12 +81,13 @@ def test_a_failed_radio_loses_its_queue_and_its_held_frames_only():
     q.push(0, frame(0))
     q.push(0, frame(1))
     q.push(1, frame(2))
-    q.hold(0, frame(3), 0.5)
     q.hold(1, frame(4), 0.5)
+    q.hold(0, frame(3), 0.5)
+    q.hold(0, frame(5), 0.6)
     q.clear(0)
-    assert q.dropped.tolist() == [3, 0, 0] and not q.pending[0] and len(q) == 2
+    assert q.dropped.tolist() == [4, 0, 0] and not q.pending[0] and len(q) == 2
     q.clear(2)  # nothing to lose
-    assert q.dropped.tolist() == [3, 0, 0]
+    assert q.dropped.tolist() == [4, 0, 0]
     q.release(1.0)
     assert tags(q, 1) == [2, 4] and not q.pending[0]
 

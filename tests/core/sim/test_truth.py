@@ -157,3 +157,22 @@ def test_run_json_records_the_true_parameters_of_the_world():
     true = poly.record()["true"]
     assert set(true) == {"path_loss_exponent", "wall_loss_db"}  # the polynomial model has no L0
     assert true["wall_loss_db"] == pytest.approx(PolynomialChannel().wall_loss_db + 1.5)
+
+
+def test_a_world_without_mismatch_records_zero_offsets_and_the_model_as_true():
+    world = fink_world(draw=WorldDraw())
+    rec = world.record()
+    assert rec["mismatch"] == "none"
+    assert rec["offsets"] == {"l0_db": 0.0, "path_loss_exponent": 0.0, "wall_loss_db": 0.0}
+    ch = world.channel
+    assert rec["true"] == {"l0_dbm": ch.l0_dbm, "path_loss_exponent": ch.path_loss_exponent,
+                           "wall_loss_db": ch.wall_loss_db}
+
+
+def test_a_drawn_world_cannot_be_changed_by_the_systems_that_meet_it():
+    """Every system of a trial meets the same world: its draw and its fading are frozen."""
+    world = fink_world()
+    with pytest.raises(AttributeError):
+        world.draw = WorldDraw()  # type: ignore[misc]
+    with pytest.raises(AttributeError):
+        world.fast_std = 0.5  # type: ignore[misc]
