@@ -17,6 +17,7 @@ from commsnav.core.control.messages import Outgoing, PositionReport
 from commsnav.core.metrics import flow_statistics
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.sim.runner import TeamOutput, run_to_end, simulate
+from commsnav.core.sim.truth import TrueWorld
 from helpers import with_section, with_world
 
 N, K = 3, 1  # lab-tee: ap, relay, scout; one flow scout -> ap
@@ -47,25 +48,52 @@ def tee():
     return load_mission("lab-tee")
 
 
-def run(mission, team, duration, seed=0, linger=0.0):
+def run(mission, team, duration, seed=0, linger=None, world=None):
     ticks = []
-    outcome = run_to_end(simulate(mission, team, np.random.default_rng(seed), duration, linger), ticks.append)
-    return ticks, outcome
+    extra = {} if linger is None else {"linger": linger}  # None: simulate's default
+    sim = simulate(mission, team, np.random.default_rng(seed), duration, world=world, **extra)
+    return ticks, run_to_end(sim, ticks.append)
 
 
 def still():
     return np.zeros((N, 2))
 
 
-def test_the_team_runs_at_the_controller_rate_and_the_run_lasts_its_duration(tee):
+@pytest.mark.parametrize("duration", [2.0, 0.95, 1.0])  # 40, 19 and 20 steps of 0.05 s
+def test_the_team_runs_at_the_controller_rate_and_the_run_lasts_its_duration(tee, duration):
     team = Script(still())
-    ticks, out = run(tee, team, duration=2.0)
+    ticks, out = run(tee, team, duration=duration)
     period = 1.0 / tee.spec.controller.rate_hz
     times = [tk.t for tk in ticks]
     np.testing.assert_allclose(times, period * np.arange(len(times)), atol=1e-9)
-    assert len(times) == round(2.0 / period) + 1 and times[-1] == pytest.approx(2.0)
+    assert len(times) == int(duration / period + 1e-9) + 1
     assert [c[0] for c in team.calls] == times  # one team round per tick, at its time
-    assert out.duration == pytest.approx(2.0) and not out.task_done
+    assert out.duration == pytest.approx(duration) and not out.task_done
+
+
+@dataclass(frozen=True, eq=False)
+class WatchedWorld(TrueWorld):
+    """The trial's real world, noting the formations its links are drawn at."""
+
+    drawn: list = field(default_factory=list)
+
+    def links(self, positions, rng):
+        self.drawn.append(np.array(positions, dtype=float))
+        return super().links(positions, rng)
+
+
+def test_the_channel_is_redrawn_once_per_round_where_the_robots_are(tee):
+    """Fast fading is i.i.d. per round and the links follow the robots: one draw at the start and
+    one before every later round, at the positions that round sees."""
+    for mission in (tee, with_section(tee, "controller", rate_hz=5.0)):
+        real = TrueWorld.create(mission, np.random.default_rng(0))
+        world = WatchedWorld(real.channel, real.shadow, real.draw, real.fast_std)
+        v = still()
+        v[RELAY] = [0.3, 0.0]
+        ticks, _ = run(mission, Script(v), duration=2.0, world=world)
+        assert len(world.drawn) == len(ticks)
+        for drawn, tk in zip(world.drawn, ticks, strict=True):
+            np.testing.assert_allclose(drawn, tk.positions, atol=1e-12)
 
 
 def test_robots_move_with_their_held_commands_within_their_speed_limit(tee):
@@ -147,11 +175,11 @@ def test_the_run_ends_when_the_task_is_done_plus_the_linger(tee):
     mission = with_section(with_world(tee, medium="ideal"), "task",
                            goals=[{"robot": "relay", "at": "east", "tolerance": 0.4}])
     east = np.array(mission.map.locations["east"])
-    for linger in (0.0, 2.0):
+    for linger in (None, 2.0):  # by default the run ends with the task
         team = Script(still(), goal=(RELAY, east))
         ticks, out = run(mission, team, duration=60.0, linger=linger)
         assert out.task_done and 20.0 < out.time_to_goal < 40.0
-        assert out.duration == pytest.approx(out.time_to_goal + linger, abs=0.05 + 1e-9)
+        assert out.duration == pytest.approx(out.time_to_goal + (linger or 0.0), abs=0.05 + 1e-9)
         assert ticks[-1].t <= out.duration
         assert np.linalg.norm(ticks[-1].positions[RELAY] - east) < 0.4 + 0.5 * 0.1 + 1e-9
         # the task robot's distance, from the rounds' positions: it drove a straight line
