@@ -79,7 +79,7 @@ TARGETS: dict[str, list[str]] = {
                          "tests/core/sim/test_transport.py"],
     "core/sim/truth.py": ["tests/core/sim/test_truth.py", "tests/core/sim/test_world.py"],
     "core/sim/bodies.py": ["tests/core/sim/test_bodies.py", "tests/core/sim/test_world.py"],
-    "core/sim/runner.py": ["tests/core/sim/test_runner_loop.py"],
+    "core/sim/runner.py": ["tests/core/sim/test_runner_loop.py", "tests/core/sim/test_runner_timing.py"],
     "core/sim/systems.py": ["tests/core/sim/test_systems_teams.py", "tests/core/sim/test_systems_contract.py",
                             "tests/core/control/test_centralized.py"],
 }

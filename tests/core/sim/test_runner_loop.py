@@ -12,51 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from sim_script import AP, RELAY, SCOUT, K, N, Script, run, still
 
-from commsnav.core.control.messages import Outgoing, PositionReport
 from commsnav.core.metrics import flow_statistics
 from commsnav.core.mission.loader import load_mission
-from commsnav.core.sim.runner import TeamOutput, run_to_end, simulate
 from commsnav.core.sim.truth import TrueWorld
 from helpers import with_section, with_world
-
-N, K = 3, 1  # lab-tee: ap, relay, scout; one flow scout -> ap
-AP, RELAY, SCOUT = 0, 1, 2
-
-
-@dataclass
-class Script:
-    """Holds a velocity per robot (or steers one robot to a goal) and broadcasts every round."""
-
-    velocity: np.ndarray
-    alpha: np.ndarray = field(default_factory=lambda: np.zeros((N, N, K)))
-    goal: tuple[int, np.ndarray] | None = None
-    calls: list = field(default_factory=list)
-
-    def round(self, t, positions, alive, inboxes):
-        self.calls.append((t, positions.copy(), alive.copy(), [list(b) for b in inboxes]))
-        v = self.velocity.copy()
-        if self.goal is not None:
-            robot, target = self.goal
-            v[robot] = target - positions[robot]
-        outbox = tuple(Outgoing(i, None, PositionReport(i, t, positions[i].copy())) for i in range(N))
-        return TeamOutput(v, self.alpha, np.zeros((N, K)), np.zeros(N, dtype=np.int64), outbox)
 
 
 @pytest.fixture(scope="module")
 def tee():
     return load_mission("lab-tee")
-
-
-def run(mission, team, duration, seed=0, linger=None, world=None):
-    ticks = []
-    extra = {} if linger is None else {"linger": linger}  # None: simulate's default
-    sim = simulate(mission, team, np.random.default_rng(seed), duration, world=world, **extra)
-    return ticks, run_to_end(sim, ticks.append)
-
-
-def still():
-    return np.zeros((N, 2))
 
 
 @pytest.mark.parametrize("duration", [2.0, 0.95, 1.0])  # 40, 19 and 20 steps of 0.05 s
