@@ -13,6 +13,7 @@ import pytest
 from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.control.messages import CoordinatorCommand
 from commsnav.core.control.received import ReceivedMessage
+from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.systems import CentralizedTeam, LocalTeam, make_team
@@ -106,3 +107,43 @@ def test_the_centralized_section_s_routing_is_the_one_solved(tee):
     planned = make_team("centralized", with_centralized(ideal, routing="planned"), wp)
     planned.round(0.0, x, ALIVE, NOTHING)
     assert planned.record()["solves"] == 0
+
+
+def test_a_system_name_built_at_run_time_is_recognised(tee):
+    """Names come from the command line, not only from literals (no identity comparison)."""
+    mission, wp = tee
+    for name, kind in (("hy", LocalTeam), ("distri", LocalTeam), ("centra", CentralizedTeam)):
+        full = name + {"hy": "brid", "distri": "buted", "centra": "lized"}[name]
+        assert isinstance(make_team(full, mission, wp), kind)  # type: ignore[arg-type]
+
+
+def ap_last(mission):
+    """lab-tee with its robots listed scout, relay, ap: the access point is robot 2."""
+    data = mission.spec.model_dump()
+    data["robots"] = data["robots"][::-1]
+    return Mission(type(mission.spec).model_validate(data), mission.map, mission.source, mission.digest)
+
+
+def test_the_coordinator_is_the_access_point_wherever_it_is_listed(tee):
+    """Reports go to the access point and its commands to every other robot by radio, also
+    when the access point is not robot 0."""
+    mission, _ = tee
+    mission = ap_last(mission)
+    wp = WaypointSchedule.from_plan(plan_mission(mission, seed=0))
+    hub = mission.index("ap")
+    assert hub == 2
+    team = make_team("centralized", mission, wp)
+    out = team.round(0.0, mission.starts, ALIVE, NOTHING)
+    reports = [m for m in out.outbox if m.destination == hub]
+    commands = [m for m in out.outbox if m.sender == hub]
+    assert {m.sender for m in reports} == {0, 1}
+    assert {m.destination for m in commands} == {0, 1}  # the hub's own command needs no radio
+    assert len(out.outbox) == 4
+
+
+def test_a_failed_robot_does_not_stop_the_robots_after_it(tee):
+    mission, wp = tee
+    team = make_team("hybrid", mission, wp)
+    out = team.round(0.0, mission.starts, np.array([True, False, True]), NOTHING)
+    assert {m.sender for m in out.outbox} == {AP, SCOUT}
+    assert (out.alpha[RELAY] == 0).all() and (out.velocity[RELAY] == 0).all()
