@@ -161,13 +161,14 @@ def test_ticks_and_team_outputs_cannot_be_changed_after_the_fact(tee):
         out.velocity = still()  # type: ignore[misc]
 
 
-def test_nothing_moves_after_the_last_step(tee):
+@pytest.mark.parametrize("robot", [SCOUT, RELAY])  # the partition in ~20 steps, the east end in ~500
+def test_nothing_moves_after_the_last_step(tee, robot):
     """The outcome counts what the run did up to its duration: a contact the next move would
-    make is not in it (no extra step after the last one)."""
+    make is not in it (no extra step after the last one, however many steps)."""
     mission = with_section(tee, "controller", rate_hz=20.0)  # a tick at every step
     v = still()
-    v[SCOUT] = [0.5, 0.0]
-    ticks, _ = run(mission, Script(v), duration=3.0)
+    v[robot] = [0.5, 0.0]
+    ticks, _ = run(mission, Script(v), duration=30.0)
     hit = next(s for s, tk in enumerate(ticks) if tk.collisions)  # the move of step hit - 1
     _, out = run(mission, Script(v), duration=0.05 * (hit - 1))
     assert out.collisions == 0
