@@ -158,3 +158,13 @@ def test_an_event_naming_a_robot_outside_the_formation_is_an_error(robot):
     ev = (ResolvedEvent(robot=robot, robot_id="rX", kind="failure", at_time=0.0),)
     with pytest.raises(ValueError, match="names robot"):
         update_events(ev, EventState.initial(1), 0.0, np.zeros((2, 2)))
+
+
+def test_a_point_trigger_measures_the_distance_in_both_coordinates():
+    """A trigger at (3, 2): a robot passing at y = -2 (mirror image) does not fire it, one
+    passing through (3, 2) does, and the notice names the point as (x, y)."""
+    ev = (ResolvedEvent(robot=0, robot_id="r0", kind="failure", point=(3.0, 2.0), within=0.5),)
+    _, _, failed, _ = simulate(ev, lambda s: np.array([[s * 0.1, -2.0]]), 60)
+    assert not failed.any()
+    _, _, failed, notices = simulate(ev, lambda s: np.array([[s * 0.1, 2.0]]), 60)
+    assert failed[-1, 0] and "within 0.50 m of (3.00, 2.00)" in notices[0].text

@@ -144,15 +144,20 @@ def test_mean_over_seeds_is_the_model_mean_when_sigma_small():
 
 
 @pytest.mark.parametrize("place", [(0.0, 0.0), (17.0, -4.0)])
-@pytest.mark.parametrize("d_over_l", [0.3, 0.7, 3.0])
-def test_every_link_length_and_place_has_zero_mean_and_sigma(place, d_over_l):
+@pytest.mark.parametrize(("d_over_l", "length"), [(0.3, L), (0.7, L), (3.0, L), (0.7, 5.0)])
+def test_every_link_length_and_place_has_zero_mean_and_sigma(place, d_over_l, length):
     """Stationarity: at the origin as elsewhere, for two robots closer than the correlation
     distance as for far ones, the loss over trials has mean 0 and std sigma (guards the random
-    phases and the normalisation of the symmetrised field)."""
-    x = np.array([place, (place[0] + d_over_l * L, place[1])])
-    v = np.array([field(2, seed).loss_db(x)[0, 1] for seed in range(1500)])
+    phases and the normalisation of the symmetrised field, at two kernel lengths)."""
+    x = np.array([place, (place[0] + d_over_l * length, place[1])])
+    v = np.array([field(2, seed, length=length).loss_db(x)[0, 1] for seed in range(1500)])
     assert abs(v.mean()) < 0.1 * SIGMA
     assert v.std() == pytest.approx(SIGMA, rel=0.06)
+
+
+def test_a_field_of_one_feature_is_allowed():
+    one = ShadowingField.create(3, SIGMA, L, np.random.default_rng(0), features=1)
+    assert one.features == 1 and np.isfinite(one.loss_db(np.eye(3, 2))).all()
 
 
 def test_bad_field_arguments_are_refused():
