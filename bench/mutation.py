@@ -117,6 +117,8 @@ TARGETS: dict[str, list[str]] = {
                             "tests/core/control/test_centralized.py"],
     "core/channel.py": ["tests/core/test_channel.py", "tests/core/sim/test_fading.py"],
     "core/kinematics.py": ["tests/drivers/test_kinematics.py"],
+    "core/control/configs.py": ["tests/core/control/test_configs.py",
+                                "tests/core/control/test_obstacle_margin.py"],
 }
 
 
