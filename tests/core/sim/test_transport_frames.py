@@ -175,3 +175,31 @@ def test_the_ideal_network_needs_links_and_counts_nothing_per_robot():
     assert medium.advance(alpha, np.ones(2, bool), 50, 0.0)[0] > 40  # a 1 m link delivers
     assert not any(getattr(medium.counters(), name).any() for name in medium.counters().NAMES)
     assert medium.record() == {"model": "ideal"}
+
+
+def test_the_side_channel_delivers_every_robots_broadcast_to_every_other_robot_once():
+    """Also to robots with a lower index than the sender (a sender-index comparison in place of
+    ``j != i`` once passed every test, all of which sent from robot 0), and each with the
+    sender's own sequence number, one apart between its consecutive messages."""
+    t = IdealTransport(N, np.random.default_rng(5))
+    for rnd in range(2):
+        t.send([Outgoing(i, None, NeighbourMessage(i, 0.0, np.zeros(2), np.zeros(1), np.zeros((N, 1))))
+                for i in range(N)], float(rnd))
+        got = t.collect(side_channel_state(), np.ones(N, bool), np.random.default_rng(rnd))
+        for j in range(N):
+            senders = sorted(m.message.sender for m in got[j])
+            assert senders == [i for i in range(N) if i != j]
+        seqs = {m.message.sender: m.seq for inbox in got for m in inbox}
+        if rnd == 0:
+            first = seqs
+        else:
+            assert all(seqs[i] == (first[i] + 1) & 0xFFFF for i in seqs)
+
+
+def test_sequence_numbers_are_u16_and_wrap_from_65535_to_0():
+    """As the radio's counter: consecutive modulo 2^16, every value once per 65536 messages."""
+    t = IdealTransport(1, np.random.default_rng(9))
+    seqs = [t._seq.take(0) for _ in range(0x10000 + 1)]
+    assert all(0 <= s <= 0xFFFF for s in seqs)
+    assert all(b == (a + 1) % 0x10000 for a, b in zip(seqs, seqs[1:], strict=False))
+    assert len(set(seqs[:-1])) == 0x10000 and seqs[-1] == seqs[0]
