@@ -167,3 +167,32 @@ def test_bad_field_arguments_are_refused():
         field(3, 0).loss_db(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="shape"):
         field(3, 0).loss_db(np.zeros((3, 3)))
+
+
+def test_a_one_db_field_spreads_by_one_db():
+    """sigma_db 1 is a field like any other (a test of sigma 0 alone let ``sigma == 1`` pass as
+    "no shadowing")."""
+    x = np.array([[0.0, 0.0], [3.0, 1.0]])
+    v = np.array([field(2, seed, sigma=1.0).loss_db(x)[0, 1] for seed in range(1500)])
+    assert v.std() == pytest.approx(1.0, rel=0.06)
+
+
+def test_field_arguments_at_their_bounds():
+    """A short correlation distance (under 1 m) is a valid field; a negative one, an empty
+    team, and a formation of the wrong shape are refused, also for a field without shadowing."""
+    short = ShadowingField.create(2, SIGMA, 0.5, np.random.default_rng(0))
+    assert short.loss_db(np.array([[0.0, 0.0], [1.0, 0.0]]))[0, 1] != 0.0
+    with pytest.raises(ValueError, match="correlation_distance"):
+        ShadowingField.create(2, SIGMA, -2.0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="n >= 1"):
+        ShadowingField.create(0, SIGMA, L, np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"positions must have shape"):
+        field(3, 0, sigma=0.0).loss_db(np.zeros((2, 2)))
+
+
+def test_a_field_is_frozen():
+    import dataclasses
+
+    f = field(2, 0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        f.sigma_db = 0.0  # type: ignore[misc]
