@@ -39,7 +39,6 @@ from commsnav.core.sim.radio import MediumConfig, MediumCounters
 from commsnav.core.sim.truth import LinkState, TrueWorld
 
 Inboxes = list[list[ReceivedMessage]]  # per robot, what it received
-REASSEMBLY_WINDOW = 8  # sequence numbers a partial message may fall behind (the radio's default)
 
 
 class Medium(Protocol):
@@ -159,7 +158,8 @@ class MediumTransport:
         self.round_time, self._rng = round_time, rng
         self.medium: SharedMedium | None = None
         self._seq = _Sequences(n, rng)
-        self._reassemblers = [codec.Reassembler(team, REASSEMBLY_WINDOW, max_age) for _ in range(n)]
+        # the real radio's reassembly window (drivers/radio.py uses the codec's default too)
+        self._reassemblers = [codec.Reassembler(team, max_age=max_age) for _ in range(n)]
         self._inboxes: list[list[ReceivedMessage]] = [[] for _ in range(n)]
         self._decoded: dict[tuple[int, int], ControlBody | None] = {}
         self.undecodable = 0

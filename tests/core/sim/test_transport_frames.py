@@ -147,6 +147,8 @@ def test_medium_messages_reach_the_radio_at_random_times_within_their_round():
         delays[round_time] = np.array(waits)
     assert delays[0.0].max() <= 0.02 + 1e-9
     assert delays[0.2].max() > 0.12 and delays[0.2].min() < 0.08 and delays[0.2].max() <= 0.22
+    # spread over the whole round, none sent before it: a negative delay would send at once
+    assert np.mean(delays[0.2] <= 0.02 + 1e-9) < 1 / 3 and 0.07 < delays[0.2].mean() < 0.15
 
 
 def test_the_simulation_section_chooses_the_network_and_the_transport():
