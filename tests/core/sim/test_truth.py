@@ -176,3 +176,36 @@ def test_a_drawn_world_cannot_be_changed_by_the_systems_that_meet_it():
         world.draw = WorldDraw()  # type: ignore[misc]
     with pytest.raises(AttributeError):
         world.fast_std = 0.5  # type: ignore[misc]
+
+
+def test_strong_fading_on_weak_links_keeps_the_success_a_probability():
+    """A far link (a polynomial channel reaches rate 0) under strong fading: the success is
+    clipped to [0, 1] on every link and round, not only where the mean is high."""
+    channel = PolynomialChannel(l=1.0, u=6.0)
+    shadow = ShadowingField.create(4, 0.0, 2.0, np.random.default_rng(3))
+    world = TrueWorld(channel, shadow, WorldDraw(), 0.3)
+    rng = np.random.default_rng(2)
+    states = [world.links(formation(), rng) for _ in range(50)]
+    assert any((s.mean + s.fading < 0).any() for s in states)  # the clip has work to do
+    assert all(s.success.min() >= 0.0 and s.success.max() <= 1.0 for s in states)
+
+
+def test_the_mismatch_offsets_are_zero_mean(tee):
+    """The world departs from the model both ways: a biased draw (a mean of 1 sd, say) would
+    make every trial's building systematically worse or better than the model."""
+    world = gaussian(tee, l0_std_db=3.0, path_loss_exponent_std=0.3, wall_loss_std_db=2.0)
+    rng = np.random.default_rng(11)
+    draws = [draw_mismatch(world, rng) for _ in range(600)]
+    offsets = np.array([[d.l0_offset_db / 3.0, d.exponent_offset / 0.3] for d in draws])
+    assert np.abs(offsets.mean(axis=0)).max() < 0.15  # 600 draws: sd of the mean 0.04
+    assert offsets.std(axis=0) == pytest.approx([1.0, 1.0], rel=0.1)
+
+
+def test_a_draw_and_a_link_state_are_frozen():
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        WorldDraw().l0_offset_db = 1.0  # type: ignore[misc]
+    state = fink_world().links(formation(), np.random.default_rng(0))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.success = state.mean  # type: ignore[misc]
