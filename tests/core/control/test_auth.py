@@ -110,6 +110,9 @@ def test_replay_window_edges_by_hand():
     assert [replay.accept(1, s) for s in (100, 95, 93, 92, 95, 109, 101, 102, 108, 109)] == [
         True, True, True, False, False, True, False, True, True, False]
     assert replay.accept(2, 95)  # another sender has its own window
+    # an old bit shifted past the window's edge is forgotten, never folded onto a fresh number
+    folded = ReplayWindow(window=8)
+    assert [folded.accept(1, s) for s in (100, 95, 104, 103, 102)] == [True] * 5
 
 
 def test_own_frames_played_back_are_replays_and_others_numbers_are_their_own():
