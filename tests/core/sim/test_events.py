@@ -168,3 +168,45 @@ def test_a_point_trigger_measures_the_distance_in_both_coordinates():
     assert not failed.any()
     _, _, failed, notices = simulate(ev, lambda s: np.array([[s * 0.1, 2.0]]), 60)
     assert failed[-1, 0] and "within 0.50 m of (3.00, 2.00)" in notices[0].text
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(kind="motor_stall", at_time=1.0, duration=0.0),
+    dict(kind="motor_stall", at_time=1.0, duration=-1.0),
+    dict(kind="motor_stall", at_time=1.0),
+    dict(kind="failure", at_time=1.0, duration=5.0),
+    dict(kind="failure", point=(1.0, 1.0), within=0.0),
+    dict(kind="failure", point=(1.0, 1.0), within=-1.0),
+    dict(kind="failure"),
+    dict(kind="failure", at_time=1.0, point=(1.0, 1.0)),
+])
+def test_an_inconsistent_event_is_refused(kwargs):
+    """A stall needs a positive duration, a failure none, a point trigger a positive radius,
+    and an event exactly one trigger (each bound, not only a typical bad value)."""
+    with pytest.raises(ValueError):
+        ResolvedEvent(robot=0, robot_id="r", **kwargs)
+
+
+def test_a_time_triggered_event_does_not_need_a_radius():
+    ev = ResolvedEvent(robot=0, robot_id="r", kind="failure", at_time=2.0, within=0.0)
+    assert ev.describe_trigger() == "at t=2.00 s"
+
+
+@pytest.mark.parametrize("fired,ended", [(2, 1), (0, 1), (1, 2), (1, 0)])
+def test_a_state_for_other_events_is_refused(fired, ended):
+    """Either length of the state off by one is an error (not only both)."""
+    ev = (ResolvedEvent(robot=0, robot_id="r", kind="failure", at_time=1.0),)
+    state = EventState(fired_at=(None,) * fired, ended=(False,) * ended)
+    with pytest.raises(ValueError, match="state is for"):
+        update_events(ev, state, 0.0, np.zeros((1, 2)))
+
+
+def test_events_and_their_state_are_frozen():
+    import dataclasses
+
+    ev = ResolvedEvent(robot=0, robot_id="r", kind="failure", at_time=1.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ev.at_time = 0.0  # type: ignore[misc]
+    state = EventState.initial(1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.ended = (True,)  # type: ignore[misc]
