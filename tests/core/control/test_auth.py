@@ -96,7 +96,7 @@ def replay_oracle(window: int, seqs: list[int]) -> list[bool]:
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.sampled_from([1, 2, 8, 64]), st.lists(st.integers(0, 300), max_size=120))
+@given(st.sampled_from([1, 2, 3, 5, 8, 64]), st.lists(st.integers(0, 300), max_size=120))
 def test_replay_window_decides_exactly_as_the_rfc_4303_rule(window, seqs):
     """Not only "nothing twice": a late frame inside the window that was never seen is accepted,
     one at or beyond the window's edge is refused (a window that refuses too much drops the
