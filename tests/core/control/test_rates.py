@@ -136,3 +136,29 @@ def test_evaluated_rates_answer_what_was_evaluated() -> None:
         RateModel().rates(X, OTHERS)
     with pytest.raises(NotImplementedError):
         RateModel().gradients(X, OTHERS)
+
+
+@pytest.mark.parametrize("d", [0.05, 0.3, 0.9, 2.0])
+def test_distance_rates_gradient_is_exact_also_for_close_robots(d):
+    """dR/dx = R'(d) (x - y) / d at any distance, below a metre too (the guard against two
+    robots at one place must not clamp short links)."""
+    model = DistanceRates(rate=lambda r: np.exp(-r / 3.0), slope=lambda r: -np.exp(-r / 3.0) / 3.0)
+    x, others = np.array([1.0, 1.0]), np.array([[1.0 + d * 0.6, 1.0 - d * 0.8]])
+    g_out, g_in = model.gradients(x, others)
+    unit = (x - others[0]) / d
+    np.testing.assert_allclose(g_out[0], -np.exp(-d / 3.0) / 3.0 * unit, rtol=1e-9)
+    np.testing.assert_allclose(g_in, g_out)
+
+
+def test_rate_models_are_frozen():
+    import dataclasses
+
+    models = [
+        DistanceRates(rate=np.exp, slope=np.exp),
+        LinkRates(links=lambda p, o: (np.zeros((len(p), len(o))),) * 2),
+        ChannelRates(matrices=lambda f: (np.zeros((len(f), len(f))),) * 2),
+        EvaluatedRates(np.zeros(1), np.zeros(1), np.zeros((1, 2)), np.zeros((1, 2))),
+    ]
+    for m in models:
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            m.h = 1.0  # type: ignore[union-attr]
