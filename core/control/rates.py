@@ -57,40 +57,38 @@ class ChannelRates(RateModel):
 
     def rates(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return ``(R_out, R_in)``, shape (M,) each."""
-        mean, _ = self.matrices(np.vstack([np.reshape(x, (1, 2)), others]))
-        return mean[0, 1:], mean[1:, 0]
+        return self._pair(x, others, 0)
 
     def gradients(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return ``(d R_out / d x, d R_in / d x)``, shape (M, 2) each."""
-        m = others.shape[0]
-        g_out = np.zeros((m, 2))
-        g_in = np.zeros((m, 2))
-        for axis in range(2):
-            step = np.zeros(2)
-            step[axis] = self.h
-            o_p, i_p = self.rates(x + step, others)
-            o_m, i_m = self.rates(x - step, others)
-            g_out[:, axis] = (o_p - o_m) / (2.0 * self.h)
-            g_in[:, axis] = (i_p - i_m) / (2.0 * self.h)
-        return g_out, g_in
+        return _differences(lambda p: self._pair(p, others, 0), x, others.shape[0], self.h)
 
     def variances_and_gradients(
         self, x: FloatArray, others: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(V_out, V_in, dV_out/dx, dV_in/dx)`` by the same central differences."""
-        def var(p: FloatArray) -> tuple[FloatArray, FloatArray]:
-            _, v = self.matrices(np.vstack([np.reshape(p, (1, 2)), others]))
-            return v[0, 1:], v[1:, 0]
-
-        v_out, v_in = var(x)
-        g_out, g_in = np.zeros((others.shape[0], 2)), np.zeros((others.shape[0], 2))
-        for axis in range(2):
-            step = np.zeros(2)
-            step[axis] = self.h
-            (o_p, i_p), (o_m, i_m) = var(x + step), var(x - step)
-            g_out[:, axis] = (o_p - o_m) / (2.0 * self.h)
-            g_in[:, axis] = (i_p - i_m) / (2.0 * self.h)
+        v_out, v_in = self._pair(x, others, 1)
+        g_out, g_in = _differences(lambda p: self._pair(p, others, 1), x, others.shape[0], self.h)
         return v_out, v_in, g_out, g_in
+
+    def _pair(self, x: FloatArray, others: FloatArray, which: int) -> tuple[FloatArray, FloatArray]:
+        """Row and column of the robot in ``matrices`` (``which`` 0: means, 1: variances)."""
+        m = self.matrices(np.vstack([np.reshape(x, (1, 2)), others]))[which]
+        return m[0, 1:], m[1:, 0]
+
+
+def _differences(
+    pair: Callable[[FloatArray], tuple[FloatArray, FloatArray]], x: FloatArray, m: int, h: float
+) -> tuple[FloatArray, FloatArray]:
+    """Central differences in ``x`` of both halves of ``pair(x)``, (M, 2) each."""
+    g_out, g_in = np.zeros((m, 2)), np.zeros((m, 2))
+    for axis in range(2):
+        step = np.zeros(2)
+        step[axis] = h
+        (o_p, i_p), (o_m, i_m) = pair(x + step), pair(x - step)
+        g_out[:, axis] = (o_p - o_m) / (2.0 * h)
+        g_in[:, axis] = (i_p - i_m) / (2.0 * h)
+    return g_out, g_in
 
 
 LinksFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
