@@ -116,7 +116,11 @@ def choose(path: FloatArray, resolution: float, step: float, valid: MotionCheck 
     Returns:
         (W,) increasing candidate indices, 0 and the last among them.
     """
-    cand = candidates(path, resolution)
+    return _choose(candidates(path, resolution), step, valid, keep)
+
+
+def _choose(cand: Candidates, step: float, valid: MotionCheck, keep: Sequence[int]) -> IntArray:
+    """:func:`choose` on candidates already built."""
     forms, first = cand.formations, cand.first
     last = len(forms) - 1
     stops = np.unique(np.append(cand.vertex[np.asarray(keep, dtype=np.int64)], last))
@@ -137,8 +141,8 @@ def choose(path: FloatArray, resolution: float, step: float, valid: MotionCheck 
 def resample(path: FloatArray, resolution: float, step: float, valid: MotionCheck = _never,
              keep: Sequence[int] = ()) -> FloatArray:
     """Waypoint formations (W, N, 2) along ``path`` (see :func:`choose` for the arguments)."""
-    index = choose(path, resolution, step, valid, keep)
-    return candidates(path, resolution).formations[index]
+    cand = candidates(path, resolution)
+    return cand.formations[_choose(cand, step, valid, keep)]
 
 
 def step_times(formations: FloatArray, speeds: FloatArray) -> FloatArray:
