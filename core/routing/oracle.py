@@ -63,7 +63,7 @@ class _Statement:
                 con = cp.norm(dev, 2) <= a[i] - need  # eq. 5
                 self.chance[(i, k)] = con
                 cons.append(con)
-        self.transmit = sum(cp.sum(al, axis=1) for al in self.alpha) <= 1  # eq. 2
+        self.transmit: Any = sum(cp.sum(al, axis=1) for al in self.alpha) <= 1  # eq. 2
         cons.append(self.transmit)
         self.receive: Any = None
         if spec.receive_bound:
