@@ -447,6 +447,9 @@ class Experiment
             csma->SetMacMinBE(3);
             csma->SetMacMaxBE(5);
             csma->SetMacMaxCSMABackoffs(4);
+            // Fixed random streams per device, so that a layout's runs do not depend on what
+            // ran before them in the same process (ns-3 numbers unassigned streams globally).
+            dev->AssignStreams(int64_t(100 * i));
             ctx[i] = NodeCtx{this, int(i)};
             devs.push_back(dev);
         }
@@ -466,6 +469,7 @@ class Experiment
     void StartTraffic()
     {
         Ptr<UniformRandomVariable> u = CreateObject<UniformRandomVariable>();
+        u->SetStream(100000);
         for (size_t f = 0; f < flows.size(); ++f)
         {
             double period = flows[f].loadFps > 0 ? 1.0 / flows[f].loadFps : 0.01;

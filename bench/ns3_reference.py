@@ -325,10 +325,12 @@ def markdown(ref: dict[str, Any]) -> str:
         f"{ref['layouts'][0]['duration_s']:g} s each; ± is the sd over seeds.",
         "",
         "Chains (73-byte payloads), delivered frames/s and delivered share; "
-        "\"of 1 hop\" is the saturated throughput over the saturated one-hop throughput.",
+        "\"of 1 hop\" is the saturated throughput over the saturated one-hop throughput, "
+        "\"sat: share\" what a saturated source's frames deliver of those it sent.",
         "",
-        "| hops | variant | saturated fps | of 1 hop | 10 fps: share | 25 fps: share | CAF/s | retx/s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| hops | variant | saturated fps | of 1 hop | sat: share | 10 fps: share | 25 fps: share "
+        "| CAF/s | retx/s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for variant in ("domain", "reuse"):
         one = by_name[f"chain1_{variant}_sat"]["results"]["flows"][0]["delivered_fps"]["mean"]
@@ -340,7 +342,8 @@ def markdown(ref: dict[str, Any]) -> str:
             caf = sum(sat["counters"]["channel_access_failures"])
             retx = sum(sat["counters"]["retransmissions"])
             lines.append(
-                f"| {h} | {variant} | {fmt(d)} | {d['mean'] / one:.3f} | {fmt(s10, 3)} | {fmt(s25, 3)} "
+                f"| {h} | {variant} | {fmt(d)} | {d['mean'] / one:.3f} "
+                f"| {fmt(sat['flows'][0]['delivered_share'], 3)} | {fmt(s10, 3)} | {fmt(s25, 3)} "
                 f"| {caf:.2f} | {retx:.1f} |"
             )
     lines += [
