@@ -147,7 +147,7 @@ def load_kernel() -> Any:
     return cppyy.gbl.cnref
 
 
-def experiment(cn: Any, layout: dict[str, Any]) -> Any:
+def experiment(cn: Any, layout: dict[str, Any], propagation: dict[str, Any] = PROPAGATION) -> Any:
     import cppyy
 
     vec_d, vec_i = cppyy.gbl.std.vector["double"], cppyy.gbl.std.vector["int"]
@@ -166,9 +166,9 @@ def experiment(cn: Any, layout: dict[str, Any]) -> Any:
         e.broadcasts.push_back(b)
     p = cn.PropagationSpec()
     p.txPowerDbm = TX_POWER_DBM
-    p.refLossDb = PROPAGATION["reference_loss_db"]
-    p.d0, p.d1, p.d2 = (PROPAGATION[k] for k in ("distance0_m", "distance1_m", "distance2_m"))
-    p.n0, p.n1, p.n2 = (PROPAGATION[k] for k in ("exponent0", "exponent1", "exponent2"))
+    p.refLossDb = propagation["reference_loss_db"]
+    p.d0, p.d1, p.d2 = (propagation[k] for k in ("distance0_m", "distance1_m", "distance2_m"))
+    p.n0, p.n1, p.n2 = (propagation[k] for k in ("exponent0", "exponent1", "exponent2"))
     e.prop = p
     e.queueFrames = MAC_QUEUE_FRAMES
     e.warm, e.measure, e.tail = WARM_S, MEASURE_S, TAIL_S
@@ -236,6 +236,50 @@ def summarise(layout: dict[str, Any], runs: list[Any]) -> dict[str, Any]:
     return out
 
 
+PROBE_LINK_DBM = [-100.0, -104.0, -106.0, -107.0, -108.0, -109.0, -110.0, -112.0]
+PROBE_SENSE_DBM = [-108.0, -110.0, -111.0, -112.0, -113.0, -115.0]
+
+
+def probes(cn: Any) -> dict[str, Any]:
+    """Where ns-3's PHY decodes and senses: one seed, 20 s, exponent 3 without the cliff."""
+    free = dict(PROPAGATION, distance1_m=5000.0, distance2_m=6000.0)
+
+    def distance(prx: float) -> float:
+        return float(10 ** ((TX_POWER_DBM - free["reference_loss_db"] - prx) / (10 * free["exponent0"])))
+
+    def run(layout: dict[str, Any]) -> Any:
+        e = experiment(cn, {"broadcasts": [], **layout}, free)
+        e.measure = 20.0
+        return e.Run(1)
+
+    link = []
+    for prx in PROBE_LINK_DBM:
+        flow = {"route": [0, 1], "load_fps": 10.0, "payload_bytes": DATA_PAYLOAD}
+        r = run({"positions": [[0.0, 0.0], [distance(prx), 0.0]], "flows": [flow]})
+        share = r.flowDelivered[0] / r.flowGenerated[0]
+        link.append({"rx_power_dbm": prx, "delivered_share": round(share, 3)})
+    sense = []
+    for prx in PROBE_SENSE_DBM:
+        d = distance(prx)
+        flows = [{"route": [0, 1], "load_fps": "saturate", "payload_bytes": DATA_PAYLOAD},
+                 {"route": [2, 3], "load_fps": "saturate", "payload_bytes": DATA_PAYLOAD}]
+        r = run({"positions": [[0.0, 0.0], [-1.0, 0.0], [d, 0.0], [d + 1.0, 0.0]], "flows": flows})
+        sense.append({
+            "rx_power_dbm": prx,
+            "delivered_fps": [round(r.flowDelivered[f] / 20.0, 1) for f in (0, 1)],
+            "channel_access_failures_per_s": [round(r.nodeChannelAccessFailure[i] / 20.0, 2) for i in (0, 2)],
+        })
+    return {
+        "notes": "Measured with this kernel (seed 1, 20 s) under the same PHY and MAC but a plain "
+        "exponent-3 loss, to place a pair at a stated received power. link: one hop offered 10 "
+        "frames/s of 73 bytes, the share delivered. carrier_sense: two saturated senders 0->1 and "
+        "2->3 (receivers 1 m behind their senders), the senders at the stated power from each "
+        "other; senders that sense each other share the air and meet channel access failures.",
+        "link": link,
+        "carrier_sense": sense,
+    }
+
+
 def generate(argv: list[str]) -> dict[str, Any]:
     from importlib.metadata import version
 
@@ -260,6 +304,7 @@ def generate(argv: list[str]) -> dict[str, Any]:
         wall = time.perf_counter() - t
         print(f"{layout['name']:34s} delivered fps {fps}  ({wall:.1f} s)", file=sys.stderr)
     print(f"all layouts: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    phy_probes = probes(cn)
     return {
         "ns3_version": version("ns3"),
         "generated_by": "bench/ns3_reference.py " + shlex.join(argv),
@@ -273,6 +318,7 @@ def generate(argv: list[str]) -> dict[str, Any]:
             "cca": "mode 1: busy while the PHY receives or transmits a frame, or energy >= "
             "sensitivity + 10 dB; a frame is locked when its SINR > -5 dB at its start",
             "error_model": "ns3::lrwpan::LrWpanErrorModel (O-QPSK DSSS BER from SINR)",
+            "probes": phy_probes,
         },
         "mac": {
             "csma": "unslotted CSMA-CA, macMinBE 3, macMaxBE 5, macMaxCSMABackoffs 4",

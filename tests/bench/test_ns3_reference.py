@@ -106,12 +106,30 @@ def _layout_problems(lay: dict[str, Any], ref: dict[str, Any]) -> list[str]:
     return out
 
 
+def _probe_problems(probes: dict[str, Any]) -> list[str]:
+    out: list[str] = []
+    link = sorted(probes["link"], key=lambda p: -p["rx_power_dbm"])
+    shares = [p["delivered_share"] for p in link]
+    if any(not 0.0 <= v <= 1.0 for v in shares) or shares != sorted(shares, reverse=True):
+        out.append(f"link probe shares {shares} are not in [0, 1] and falling with the power")
+    if shares[0] != 1.0 or shares[-1] != 0.0:
+        out.append("the link probe does not span a clear and a dead link")
+    for p in probes["carrier_sense"]:
+        if len(p["delivered_fps"]) != 2 or any(v < 0 for v in p["channel_access_failures_per_s"]):
+            out.append(f"carrier-sense probe {p} is malformed")
+    return out
+
+
 def problems(ref: dict[str, Any]) -> list[str]:
     """Every way in which ``ref`` is not a well-formed, self-consistent reference fixture."""
     missing = TOP_KEYS - ref.keys()
     if missing:
         return [f"missing top-level keys {sorted(missing)}"]
     out: list[str] = []
+    if "probes" not in ref["phy"]:
+        out.append("phy has no probes")
+    else:
+        out += _probe_problems(ref["phy"]["probes"])
     names = [lay.get("name") for lay in ref["layouts"]]
     if len(set(names)) != len(names):
         out.append("layout names are not unique")
@@ -153,6 +171,17 @@ def test_the_hidden_terminal_loses_frames(ref: dict[str, Any]) -> None:
         assert flow["delivered_share"]["mean"] < 0.95
 
 
+def test_clear_links_decode_and_sense_with_margin(ref: dict[str, Any]) -> None:
+    # The layouts' clear pairs (>= -95 dBm) are far above where the probes stop decoding, and their
+    # separated pairs (<= -120 dBm) far below where the senders stop sensing each other.
+    probes = ref["phy"]["probes"]
+    assert min(p["rx_power_dbm"] for p in probes["link"] if p["delivered_share"] == 1.0) < CLEAR_DBM - 5
+    sensed = [p for p in probes["carrier_sense"] if max(p["channel_access_failures_per_s"]) > 0]
+    apart = [p for p in probes["carrier_sense"] if max(p["channel_access_failures_per_s"]) == 0]
+    assert sensed and apart
+    assert max(p["rx_power_dbm"] for p in apart) > APART_DBM + 5
+
+
 def test_the_exposed_terminal_only_waits(ref: dict[str, Any]) -> None:
     for name, least in (("exposed_terminal_25fps", 0.98), ("exposed_terminal_sat", 0.90)):
         for flow in _flows(ref, name):
@@ -186,13 +215,15 @@ def _corrupt(ref: dict[str, Any], how: int, which: int) -> dict[str, Any]:
         lay["results"]["counters"]["no_ack_drops"][0] = -1.0
     elif how == 6:
         del lay["seeds"]
+    elif how == 7:
+        bad["phy"]["probes"]["link"][which % len(bad["phy"]["probes"]["link"])]["delivered_share"] = 1.2
     else:
         del bad["propagation"]
     return bad
 
 
 @settings(max_examples=40, deadline=None)
-@given(how=st.integers(0, 7), which=st.integers(0, 10_000))
+@given(how=st.integers(0, 8), which=st.integers(0, 10_000))
 def test_a_corrupted_fixture_is_caught(how: int, which: int) -> None:
     ref = json.loads(FIXTURE.read_text())
     assert problems(_corrupt(ref, how, which)) != []
