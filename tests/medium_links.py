@@ -33,9 +33,10 @@ def dbm_at(distance):
     return float(CH.l0_dbm - 10 * CH.path_loss_exponent * np.log10(distance))
 
 
-def config(cs_dbm=None, vulnerable=0.0, retries=3, queue=16):
+def config(cs_dbm=None, vulnerable=0.0, retries=3, queue=16, **more):
+    """The medium's constants with a CCA threshold in dBm (None: no carrier sense), times in s."""
     cs = None if cs_dbm is None else 10 ** ((cs_dbm - CH.noise_dbm) / 10)
-    return MediumConfig(cs, vulnerable, retries, queue, 1.0, SLOT)
+    return MediumConfig(cs, vulnerable, retries, queue, 1.0, SLOT, **more)
 
 
 @st.composite

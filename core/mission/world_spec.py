@@ -54,9 +54,11 @@ class WorldSpec(_Strict):
 class MediumSpec(_Strict):
     """The simulated radio medium (docs/channel.md, "The medium").
 
-    ``shared``: one channel for the whole team, modelled on the XBee's IEEE 802.15.4 radio: a
-    node that transmits cannot receive, carrier sensing with an energy threshold, receptions
-    decided by their SINR, unicast with MAC retries, control messages costing airtime.
+    ``shared``: one channel for the whole team, modelled on the XBee's IEEE 802.15.4 radio:
+    frames hold the air for their airtime (acknowledgements included), unslotted CSMA-CA with
+    an energy threshold, a node that transmits cannot receive, receptions decided by their
+    SINR, unicast with MAC retries, a sender's own pipeline between its frames, control
+    messages costing airtime.
     ``ideal``: the old packet network (every node owns its slots, no interference, free
     control messages); ``simulation.medium: ideal`` is short for ``{model: ideal}``.
     """
@@ -68,7 +70,8 @@ class MediumSpec(_Strict):
     )
     vulnerable_time: float = Field(
         default=0.00032, ge=0.0, le=0.01,
-        description="Two starts closer than this do not sense each other, s in [0, 0.01] (CCA + turnaround).",
+        description="From a CCA to the frame it clears, s in [0, 0.01] (802.15.4: CCA 8 + turnaround 12"
+        " symbols).",
     )
     mac_retries: int = Field(
         default=3, ge=0, le=15, description="Unicast retries after a failed attempt, 0..15."
@@ -90,6 +93,11 @@ class MediumSpec(_Strict):
     max_age: float = Field(
         default=1.0, gt=0.0, le=60.0,
         description="Control frames older than this are discarded, s in (0, 60].",
+    )
+    pipeline: float = Field(
+        default=0.01657, ge=0.0, le=1.0,
+        description="A radio's own time from the end of a frame's exchange to its next CSMA, s in [0, 1]"
+        " (docs/reproduction.md: one clear hop carries Digi's 27.0 kb/s of 73-byte payloads).",
     )
 
     @model_validator(mode="before")

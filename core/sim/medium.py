@@ -1,49 +1,46 @@
-"""The shared radio medium: one half-duplex channel for the whole team, modelled on the XBee.
+"""The shared radio medium: one half-duplex IEEE 802.15.4 channel for the whole team (the XBee).
 
-One slot is one frame time (``packet_rate`` slots per second, as in :mod:`.network`); rates
-are normalised in packets per slot, so 1.0 is still a perfect link used all the time. In every
-slot (docs/channel.md, "The medium"):
+Every radio runs the 802.15.4 MAC on the same channel; :meth:`SharedMedium.advance` simulates
+it event by event (docs/channel.md, "The medium"), the constants in :mod:`.radio`:
 
-1. **What each radio tries.** A radio with a control frame queued sends it (control before
-   data). Otherwise it draws (neighbour j, flow k) with probability ``alpha[i, j, k]``, the
-   routing's time shares, and tries to send a packet of flow k to j if it holds one (sources
-   are backlogged); the rest of the slot it stays quiet. alpha is what a node *tries* to use;
-   what it gets is decided below.
-2. **Time on the air.** Every contender starts at a random offset within the slot. A data
-   exchange (frame, acknowledgement, the radios' turnaround: the per-hop time the slot
-   stands for) holds the channel from its start to the end of the slot; a control frame only
-   for its airtime, ``(frame_overhead + bytes) * 8 / bitrate`` seconds (a 50-byte neighbour
-   message: 2.3 ms of the 20 ms slot), placed so that it ends within the slot.
-3. **Carrier sensing** (CSMA, IEEE 802.15.4 CCA mode 1). In start order, a contender defers
-   (counted in ``deferred``) when the energy of the radios on the air at its start, started
-   at least the vulnerable time before it, reaches the CCA threshold ``carrier_sense_dbm``.
-   Two starts closer than the vulnerable time (CCA plus receive-to-transmit turnaround) do
-   not see each other.
-4. **Reception** (SINR with capture). A radio on the air while a frame arrives misses it
-   (half-duplex). A listening radio locks onto the strongest of the frames that overlap in
-   time; it decodes it with probability ``clip(mean_at_sinr(S / (1 + I)) + fading, 0, 1)``,
-   where S is that link's SNR and I the sum of the SNRs of the frames overlapping it at the
-   receiver. With nobody else on the air this is exactly the link's success probability
-   without interference.
-5. **Outcomes.** Data is unicast and acknowledged: a success moves the packet on exactly as
-   in :mod:`.network`; a failed relay packet stays queued and is dropped after
-   ``mac_retries`` retries (the source, backlogged, just tries again). Control frames follow
-   :mod:`.mesh`.
+1. **What a radio sends.** A radio that holds a frame contends for the channel: control
+   frames first (:mod:`.mesh`), then data. The routing decides *where* a data frame goes: a
+   node holding frames of several flows picks one in proportion to its share
+   ``sum_j alpha[i, j, k]`` for that flow, and its next hop j in proportion to
+   ``alpha[i, j, k]`` (a routing table). The MAC decides *when*. A relay holds what it
+   received; a source holds a frame when its flow's ledger says so (backlogged here).
+2. **Unslotted CSMA-CA.** Before each attempt the radio waits a random number of backoff
+   periods (``0 .. 2**BE - 1`` of 320 us, BE from macMinBE 3), then makes a clear channel
+   assessment (mode 1): the summed power of the frames on the air at that instant against
+   ``carrier_sense``. Busy: BE grows (to macMaxBE 5) and it backs off again, counted in
+   ``deferred``; after macMaxCSMABackoffs + 1 busy assessments the MAC gives up (a channel
+   access failure, counted; the frame is discarded). Clear: the frame goes on the air
+   ``vulnerable`` (CCA + turnaround, 320 us) later, so close starts do not see each other.
+3. **Time on the air.** A frame holds the air for ``(frame_overhead + bytes) * 8 / bitrate``;
+   a unicast that is decoded is acknowledged by its receiver aTurnaroundTime after its end
+   with an 11-byte ACK that also holds the air. A sender whose frame is not acknowledged
+   knows after macAckWaitDuration and retries (CSMA-CA again) up to ``mac_retries`` times.
+4. **Reception** (SINR with capture). A radio on the air during any part of a frame misses
+   it (half-duplex). Alone on the air, a frame is decoded with the link's success
+   probability; overlapped, by :func:`.radio.frame_decoded`. A reception lost to the others
+   (one the receiver would have decoded alone, with the same draw) is a collision at the
+   receiver, half-duplex misses included. Acknowledgements are assumed decoded (11 bytes
+   right after a frame the same pair just exchanged) but hold the air for everyone else.
+5. **The sender's pipeline.** After a frame's exchange ends the radio needs ``pipeline``
+   seconds before its next CSMA (the per-hop time Digi measures beyond the air); its
+   transceiver still receives and acknowledges meanwhile, and the air is free for others.
 
-A radio sends at most one frame per slot (its pipeline), so a control message costs its
-sender one slot per frame and the others the frame's airtime. Conservation holds per flow at
-all times: ``generated = delivered + queued + dropped + lost``. A reception lost to other
-transmissions (one the receiver would have decoded alone, with the same draw) counts as a
-collision at the receiver, half-duplex misses included.
-
-Implementation: the draws of a call are made at once; the slots are stepped in order (a
-packet received in one slot can be sent on in the next), each slot vectorised over the radios
-with numpy; only the contenders' carrier sensing and the few control frames are walked in
-Python.
+Conservation holds per flow at all times: ``generated = delivered + queued + dropped + lost``
+(a frame counts in its sender's queue until its exchange ends). The simulator's slots only
+account time: ``advance(..., slots, now)`` runs the events of ``[now, now + slots *
+slot_time)`` and events beyond wait for the next call; links, routing and liveness are fixed
+within a call. All draws come from one generator in event order, so a seed fixes the run.
 """
 
 from __future__ import annotations
 
+import bisect
+import heapq
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -53,26 +50,34 @@ import numpy as np
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_hops, route
 from commsnav.core.sim.network import SHARE_TOL, FlowLedger
-from commsnav.core.sim.radio import MediumConfig, MediumCounters, RateAtSinr, receptions
+from commsnav.core.sim.radio import (
+    ACK_WAIT,
+    MAX_BE,
+    MAX_CSMA_BACKOFFS,
+    MIN_BE,
+    TURNAROUND,
+    UNIT_BACKOFF,
+    MediumConfig,
+    MediumCounters,
+    RateAtSinr,
+    frame_decoded,
+)
 from commsnav.core.sim.truth import LinkState
 
-SCALAR_SENDERS = 4  # up to this many data senders in a slot are applied one by one
 Deliver = Callable[[int, bytes, float, float], None]  # (receiver, frame payload, received dBm, time)
+IDLE, CSMA, AIR, PIPE = 0, 1, 2, 3  # a radio's state
+CCA, END, READY, WAKE, RELEASE = 0, 1, 2, 3, 4  # event kinds
+CONTROL = -1  # the flow of a control frame in service
+POOL = 4096  # uniform draws taken from the generator at once
+Air = tuple[float, float, int]  # (start, end, sender) of a transmission
 
 
 class SharedMedium(FlowLedger):
-    """Queues, control frames and counters of the shared medium (see the module docstring)."""
+    """Queues, control frames, radios and counters of the shared medium (module docstring)."""
 
-    def __init__(
-        self,
-        n: int,
-        flows: Sequence[tuple[int, int]],
-        queue_cap: int,
-        config: MediumConfig,
-        rng: np.random.Generator,
-        rate_at_sinr: RateAtSinr,
-        deliver: Deliver,
-    ) -> None:
+    def __init__(self, n: int, flows: Sequence[tuple[int, int]], queue_cap: int, config: MediumConfig,
+                 rng: np.random.Generator, rate_at_sinr: RateAtSinr, deliver: Deliver,
+                 payload_bytes: Sequence[int] | None = None) -> None:
         """Create an idle medium.
 
         Args:
@@ -85,53 +90,69 @@ class SharedMedium(FlowLedger):
             deliver: called with (receiver, payload, received power in dBm, time) for every
                 control frame that reaches a robot it is for (every decoder of a broadcast, the
                 destination of a unicast).
+            payload_bytes: data bytes per frame of every flow (default ``config.data_bytes``).
 
         Raises:
             ValueError: on bad sizes, indices or a flow whose source is its destination.
         """
         super().__init__(n, flows, queue_cap)
+        k = self.k
         self.config = config
-        k = len(self.flows)
         self._rng, self._rate, self._deliver = rng, rate_at_sinr, deliver
-        self._sources = np.array([s for s, _ in self.flows])
-        self._dests = np.array([d for _, d in self.flows])
-        self._is_source = np.zeros((n, k), dtype=np.bool_)
-        self._is_source[self._sources, np.arange(k)] = True
-        self._queue: IntArray = np.zeros((n, k), dtype=np.int64)
-        self._attempts = np.zeros((n, k), dtype=np.int64)
-        self._generated: IntArray = np.zeros(k, dtype=np.int64)
-        self._delivered: IntArray = np.zeros(k, dtype=np.int64)
-        self._dropped: IntArray = np.zeros((n, k), dtype=np.int64)
-        self._lost: IntArray = np.zeros((n, k), dtype=np.int64)
+        sizes = [config.data_bytes] * k if payload_bytes is None else [int(b) for b in payload_bytes]
+        if len(sizes) != k or min(sizes) < 0:
+            raise ValueError(f"expected {k} payload sizes >= 0, got {payload_bytes}")
+        self._data_time = [config.frame_time(b) for b in sizes]
+        self._sources = [s for s, _ in self.flows]
+        self._dests = [d for _, d in self.flows]
+        self._queue: list[list[int]] = [[0] * k for _ in range(n)]
+        self._attempts = [[0] * k for _ in range(n)]
+        self._generated: list[int] = [0] * k
+        self._delivered: list[int] = [0] * k
+        self._dropped: list[list[int]] = [[0] * k for _ in range(n)]
+        self._lost: list[list[int]] = [[0] * k for _ in range(n)]
         self.control = ControlQueues(n, config.control_queue, config.max_age)
-        self._data_slots, self._control_slots = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-        self._deferred, self._collisions = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        self._count = {name: [0] * n for name in MediumCounters.NAMES if name != "control_dropped"}
+        # every radio: state, event generation, CSMA (NB, BE), the frame in service
+        self._state, self._gen = [IDLE] * n, [0] * n
+        self._nb, self._be = [0] * n, [MIN_BE] * n
+        self._flow, self._hop, self._dur = [0] * n, [0] * n, [0.0] * n
+        self._tx: list[Air | None] = [None] * n
+        self._ctl: list[ControlFrame | None] = [None] * n  # a control frame in service
+        self._air: list[Air] = []
+        self._horizon = config.frame_time(127) + config.vulnerable
+        self._events: list[tuple[float, int, int, int, int]] = []
+        self._seq = 0
+        self._pool, self._next = np.empty(0), 0
         self._links: LinkState | None = None
+        self._snr: list[list[float]] = []
+        self._success: list[list[float]] = []
+        self._fading: list[list[float]] = []
         self._routes: IntArray | None = None
         self._sensing = False
-        self._ones = np.ones(n)
-        self._nodes = np.arange(n)
-        self._none = np.zeros(n, dtype=np.bool_)
         self._alpha: FloatArray | None = None
-        self._cum = np.zeros((n, n * k))
+        self._table: list[list[tuple[list[int], list[float]] | None]] = [[None] * k for _ in range(n)]
+        self._alive = [True] * n
+        self._out = [0] * k
 
     def counters(self) -> MediumCounters:
         """The per-robot counters so far."""
-        return MediumCounters(self._data_slots.copy(), self._control_slots.copy(), self._deferred.copy(),
-                              self._collisions.copy(), self.control.dropped.copy())
+        c = self._count
+        arrays = {name: np.array(c[name], dtype=np.int64) for name in c}
+        return MediumCounters(control_dropped=self.control.dropped.copy(), **arrays)
 
     # -- inputs ------------------------------------------------------------------------------
     def set_links(self, links: LinkState) -> None:
         """The true links until the next call (the world redraws them every round)."""
         self._links, self._routes = links, None
+        self._snr, self._success = links.snr.tolist(), links.success.tolist()
+        self._fading = links.fading.tolist()
         cs = self.config.carrier_sense
-        # can any radio ever sense the others (even all of them at once)? if not, skip CSMA
+        # can any radio ever sense the others (even all of them at once)? if not, skip CCA sums
         self._sensing = cs is not None and bool(links.snr.sum(axis=0).max() >= cs)
 
-    def send_control(
-        self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float,
-        release: float | None = None,
-    ) -> None:
+    def send_control(self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float,
+                     release: float | None = None) -> None:
         """Queue a control message's frames at its origin (``destination`` None: a broadcast).
 
         Args:
@@ -141,7 +162,6 @@ class SharedMedium(FlowLedger):
             now: when the message was produced (its age counts from here), s.
             release: when the robot hands it to its radio (default ``now``), s.
         """
-        frames: list[ControlFrame] = []
         if destination is None:
             frames = [ControlFrame(origin, BROADCAST, payload, now) for payload in payloads]
         else:
@@ -166,14 +186,43 @@ class SharedMedium(FlowLedger):
             raise ValueError("set_links must be called before the medium carries anything")
         return self._links
 
-    # -- the slots ---------------------------------------------------------------------------
+    def _set_routing(self, alpha: FloatArray) -> None:
+        """Check the routing and turn it into every node's table (next hops per flow)."""
+        n, k = self.n, self.k
+        a = np.asarray(alpha, dtype=np.float64)
+        if a.shape != (n, n, k):
+            raise ValueError(f"expected alpha {(n, n, k)}, got {a.shape}")
+        shares = a.reshape(n, n * k)
+        if np.any(shares < 0.0) or np.any(shares.sum(axis=1) > 1.0 + SHARE_TOL):
+            raise ValueError("alpha must be >= 0 with every node's shares summing to at most 1")
+        for i in range(n):
+            for f in range(k):
+                col = a[i, :, f].copy()
+                col[i] = 0.0
+                hops = col.nonzero()[0]
+                self._table[i][f] = (hops.tolist(), np.cumsum(col[hops]).tolist()) if hops.size else None
+        self._alpha = alpha
+
+    # -- the ledger's view of the sources (backlogged: a source always holds a frame) ---------
+    def _source_holds(self, flow: int, now: float) -> bool:
+        """Whether the source of ``flow`` holds a frame at ``now``."""
+        return True
+
+    def _source_sent(self, flow: int) -> None:
+        """A frame of ``flow`` left its source (acknowledged by the first hop)."""
+        self._generated[flow] += 1
+
+    def _source_dropped(self, flow: int) -> None:
+        """The source's MAC gave up on a frame of ``flow`` (a backlogged source sends another)."""
+
+    # -- the events --------------------------------------------------------------------------
     def advance(self, alpha: FloatArray, alive: BoolArray, slots: int, now: float) -> IntArray:
-        """Simulate ``slots`` slots from time ``now`` with fixed routing, links and liveness.
+        """Simulate the events of ``slots`` slots from time ``now`` with fixed links and routing.
 
         Args:
-            alpha: (N, N, K) time shares, >= 0, each node's sum over (j, k) at most 1.
+            alpha: (N, N, K) routing shares, >= 0, each node's sum over (j, k) at most 1.
             alive: (N,) which radios work; a dead radio's queues are emptied (``lost``, and the
-                control frames into ``control_dropped``).
+                control frames into ``control_dropped``) and what it was doing is abandoned.
             slots: number of slots (>= 0).
             now: simulated time of the first slot, s.
 
@@ -183,217 +232,243 @@ class SharedMedium(FlowLedger):
         Raises:
             ValueError: on bad shapes or shares, or before :meth:`set_links`.
         """
-        n, k = self.n, self.k
-        alive = np.asarray(alive, dtype=np.bool_)
+        n = self.n
         if alpha is not self._alpha:  # the routing changes once a round: check and prepare it once
-            a = np.asarray(alpha, dtype=np.float64)
-            if a.shape != (n, n, k):
-                raise ValueError(f"expected alpha {(n, n, k)}, got {a.shape}")
-            shares = a.reshape(n, n * k)
-            if np.any(shares < 0.0) or np.any(shares.sum(axis=1) > 1.0 + SHARE_TOL):
-                raise ValueError("alpha must be >= 0 with every node's shares summing to at most 1")
-            self._alpha, self._cum = alpha, np.cumsum(shares, axis=1)
-        if alive.shape != (n,) or slots < 0:
-            raise ValueError(f"expected alive {(n,)} and slots >= 0; got {alive.shape}, {slots}")
-        links = self._need_links()
-        if not alive.all():
-            for i in (~alive).nonzero()[0].tolist():
-                self._lost[i] += self._queue[i]
-                self._queue[i] = 0
-                self._attempts[i] = 0
-                self.control.clear(i)
+            self._set_routing(alpha)
+        live = np.asarray(alive, dtype=np.bool_)
+        if live.shape != (n,) or slots < 0:
+            raise ValueError(f"expected alive {(n,)} and slots >= 0; got {live.shape}, {slots}")
+        self._need_links()
+        self._alive = live.tolist()
+        for i in (~live).nonzero()[0].tolist():
+            self._fail(i)
         self.control.expire(now)
-        out = np.zeros(k, dtype=np.int64)
+        self._out = [0] * self.k
         if slots == 0:
-            return out
-        rng = self._rng
-        choice = (self._cum[None, :, :] <= rng.random((slots, n, 1))).sum(axis=2)  # (slots, n); n*k: idle
-        offsets = rng.random((slots, n))
-        draws = rng.random((slots, n, n))
-        nodes = self._nodes
-        busy = choice < n * k
-        targets = np.where(busy, choice // k, 0)
-        flows = choice % k
-        busy &= (targets != nodes) & alive
-        backlogged = busy & self._is_source[nodes, flows]  # sources always hold a packet
-        relaying = busy & ~backlogged  # a relay sends only what it holds
-        control, queue, slot_time = self.control, self._queue, self.config.slot_time
-        for s in range(slots):
-            t = now + s * slot_time
-            control.release(t)
-            j, f = targets[s], flows[s]
-            data = backlogged[s] | (relaying[s] & (queue[nodes, f] > 0))
-            if control.pending.any():
-                ctrl = control.pending & alive
-                want = ctrl | (data & ~ctrl)
-                if want.any():
-                    self._slot(want, ctrl, j, f, offsets[s], draws[s], alive, links, t, out)
-            elif data.any():
-                self._slot(data, self._none, j, f, offsets[s], draws[s], alive, links, t, out)
+            return np.zeros(self.k, dtype=np.int64)
+        until = now + slots * self.config.slot_time
+        self.control.release(now)
+        for t in self.control.releases_before(until):
+            self._push(max(t, now), RELEASE, 0)
+        for i in range(n):
+            if self._state[i] == IDLE and self._alive[i]:
+                self._serve(i, now)
+        events = self._events
+        while events and events[0][0] < until:
+            t, _, kind, i, gen = heapq.heappop(events)
+            if kind == RELEASE:
+                for j in self.control.release(t):
+                    if self._state[j] == IDLE and self._alive[j]:
+                        self._serve(j, t)
+            elif kind == WAKE:
+                if self._state[i] == IDLE and self._alive[i]:
+                    self._serve(i, t)
+            elif gen == self._gen[i]:
+                if kind == CCA:
+                    self._cca(i, t)
+                elif kind == END:
+                    self._end(i, t)
+                else:
+                    self._state[i] = IDLE
+                    self._serve(i, t)
         self._slots += slots
-        return out
+        return np.array(self._out, dtype=np.int64)
 
-    def _airtime(self, ctrl_want: BoolArray, offsets: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Start and end of every contender's time on the air, as fractions of the slot.
+    def _push(self, t: float, kind: int, node: int) -> None:
+        self._seq += 1
+        heapq.heappush(self._events, (t, self._seq, kind, node, self._gen[node]))
 
-        A data exchange (frame, acknowledgement, the radio's turnaround) holds the channel
-        from its start to the end of the slot; a control frame only for its airtime, placed
-        so that it ends within the slot.
-        """
-        start = offsets.copy()
-        end = np.ones(self.n)
-        for i in ctrl_want.nonzero()[0].tolist():
-            length = self.config.airtime(len(self.control.head(i).payload))
-            start[i] = offsets[i] * (1.0 - length)
-            end[i] = start[i] + length
-        return start, end
+    def _u(self) -> float:
+        if self._next >= self._pool.size:
+            self._pool, self._next = self._rng.random(POOL), 0
+        self._next += 1
+        return float(self._pool[self._next - 1])
 
-    def _carrier_sense(
-        self, want: BoolArray, start: FloatArray, end: FloatArray, snr: FloatArray
-    ) -> BoolArray:
-        """Which contenders transmit: in start order, those that sense nobody on the air."""
-        threshold = self.config.carrier_sense
-        if threshold is None or not self._sensing:
-            return want
-        idx = want.nonzero()[0]
-        if idx.size < 2:
-            return want
-        order = idx[np.argsort(start[idx])].tolist()
-        tx = np.zeros(self.n, dtype=np.bool_)
-        on_air: list[int] = []
-        for i in order:
-            heard = start[i] - self.config.vulnerable  # later starts are not seen yet
-            energy = sum(snr[b, i] for b in on_air if start[b] < heard and end[b] > start[i])
-            if energy < threshold:
-                tx[i] = True
-                on_air.append(i)
-        return tx
+    def _fail(self, i: int) -> None:
+        """A dead radio loses what it holds and abandons what it was doing."""
+        for f in range(self.k):
+            self._lost[i][f] += self._queue[i][f]
+            self._queue[i][f] = self._attempts[i][f] = 0
+        self.control.clear(i)
+        if self._ctl[i] is not None:
+            self.control.dropped[i] += 1
+        self._state[i], self._gen[i], self._tx[i], self._ctl[i] = IDLE, self._gen[i] + 1, None, None
 
-    def _slot(self, want: BoolArray, ctrl: BoolArray, j: IntArray, f: IntArray, offsets: FloatArray,
-              draw: FloatArray, alive: BoolArray, links: LinkState, now: float, out: IntArray) -> None:
-        snr = links.snr
-        ctrl_want = want & ctrl if ctrl is not self._none else ctrl
-        has_ctrl = ctrl is not self._none and bool(ctrl_want.any())
-        start, end = self._airtime(ctrl_want, offsets) if has_ctrl else (offsets, self._ones)
-        tx = self._carrier_sense(want, start, end, snr)
-        if tx is not want:
-            self._deferred += want & ~tx
-        rows = tx.nonzero()[0]
-        u = draw[rows]
-        alone = u < links.success[rows]  # what each radio would decode were the sender alone
-        ok = alone & alive  # a sender's own column is 0 in success
-        if rows.size > 1:
-            ok &= receptions(rows, start, end, snr[rows], u, links.fading, self._rate)
-        target = j[rows]
-        if has_ctrl:
-            is_ctrl = ctrl[rows]
-            target = target.copy()
-            for r in is_ctrl.nonzero()[0].tolist():
-                target[r] = self.control.head(int(rows[r])).receiver
-        # receptions lost to the others: a unicast counts at its receiver, a broadcast everywhere
-        lost = alone & ~ok
-        if lost.any():
-            uni = target != BROADCAST
-            lost[uni] &= self._nodes[None, :] == target[uni, None]
-            self._collisions += (lost & alive).sum(axis=0)
-        if has_ctrl:
-            self._data(rows[~is_ctrl], j, f, ok[~is_ctrl], out)
-            self._control(rows[is_ctrl], ok[is_ctrl], now, links)
+    def _serve(self, i: int, t: float) -> None:
+        """Take the next frame a radio holds and start CSMA-CA for it (or stay idle)."""
+        cq = self.control
+        while cq.pending[i] and cq.head(i).born < t - cq.max_age:
+            cq.drop_head(i)  # the receiver's reassembler would drop it
+        if cq.pending[i]:  # the frame leaves the queue for the radio's transmit buffer
+            self._ctl[i] = frame = cq.pop(i)
+            self._flow[i], self._hop[i] = CONTROL, frame.receiver
+            self._dur[i] = self.config.frame_time(len(frame.payload))
         else:
-            self._data(rows, j, f, ok, out)
+            held = [f for f in range(self.k) if self._table[i][f] is not None and self._holds(i, f, t)]
+            if not held:
+                self._state[i] = IDLE
+                return
+            f = held[0]
+            if len(held) > 1:  # in proportion to the node's share for each flow
+                weights = [self._table[i][g][1][-1] for g in held]  # type: ignore[index]
+                pick = bisect.bisect(np.cumsum(weights).tolist(), self._u() * sum(weights))
+                f = held[min(pick, len(held) - 1)]
+            hops, cum = self._table[i][f]  # type: ignore[misc]
+            self._flow[i], self._hop[i] = f, hops[min(bisect.bisect(cum, self._u() * cum[-1]), len(hops) - 1)]
+            self._dur[i] = self._data_time[f]
+        self._csma(i, t)
 
-    def _data(self, senders: IntArray, j: IntArray, f: IntArray, ok: BoolArray, out: IntArray) -> None:
-        if senders.size == 0:
-            return
-        self._data_slots[senders] += 1
-        if senders.size <= SCALAR_SENDERS:  # a few packets: plain integers beat array calls
-            for r, i in enumerate(senders.tolist()):
-                ji = int(j[i])
-                self._data_one(i, ji, int(f[i]), bool(ok[r, ji]), out)
-            return
-        dj, df = j[senders], f[senders]
-        success = ok[np.arange(senders.size), dj]
-        relay = ~self._is_source[senders, df]
-        # a relay's failed packet waits for a retry; after mac_retries retries it is dropped
-        fi, ff = senders[relay & ~success], df[relay & ~success]
-        self._attempts[fi, ff] += 1
-        give_up = self._attempts[fi, ff] > self.config.mac_retries
-        gi, gf = fi[give_up], ff[give_up]
-        self._queue[gi, gf] -= 1
-        self._dropped[gi, gf] += 1
-        self._attempts[gi, gf] = 0
-        si, sf, sj = senders[success], df[success], dj[success]
-        from_relay = relay[success]
-        self._queue[si[from_relay], sf[from_relay]] -= 1
-        self._attempts[si[from_relay], sf[from_relay]] = 0
-        np.add.at(self._generated, sf[~from_relay], 1)
-        at_dest = sj == self._dests[sf]
-        np.add.at(self._delivered, sf[at_dest], 1)
-        np.add.at(out, sf[at_dest], 1)
-        back = ~at_dest & (sj == self._sources[sf])
-        self._dropped[sj[back], sf[back]] += 1  # a routing loop back to the source
-        onward = ~at_dest & ~back
-        rj, rf = sj[onward], sf[onward]  # receivers are distinct: each decodes one frame
-        full = self._queue[rj, rf] >= self.queue_cap
-        self._dropped[rj[full], rf[full]] += 1
-        self._queue[rj[~full], rf[~full]] += 1
+    def _holds(self, i: int, f: int, t: float) -> bool:
+        return self._source_holds(f, t) if self._sources[f] == i else self._queue[i][f] > 0
 
-    def _data_one(self, i: int, j: int, f: int, success: bool, out: IntArray) -> None:
-        """The same as :meth:`_data` for a single sender, without the array machinery."""
-        relay = not self._is_source[i, f]
-        if not success:
-            if relay:
-                self._attempts[i, f] += 1
-                if self._attempts[i, f] > self.config.mac_retries:
-                    self._queue[i, f] -= 1
-                    self._dropped[i, f] += 1
-                    self._attempts[i, f] = 0
+    def _csma(self, i: int, t: float) -> None:
+        self._state[i], self._nb[i], self._be[i] = CSMA, 0, MIN_BE
+        self._push(t + int(self._u() * (1 << MIN_BE)) * UNIT_BACKOFF, CCA, i)
+
+    def _cca(self, i: int, t: float) -> None:
+        """A clear channel assessment: transmit, back off, or give up."""
+        cs = self.config.carrier_sense
+        if cs is not None and self._sensing:
+            energy = 0.0
+            for start, end, b in self._air:
+                if start <= t < end and b != i:
+                    energy += self._snr[b][i]
+            if energy >= cs:
+                self._count["deferred"][i] += 1
+                self._nb[i] += 1
+                if self._nb[i] > MAX_CSMA_BACKOFFS:
+                    self._count["access_failures"][i] += 1
+                    self._give_up(i, t)
+                    return
+                self._be[i] = be = min(self._be[i] + 1, MAX_BE)
+                self._push(t + int(self._u() * (1 << be)) * UNIT_BACKOFF, CCA, i)
+                return
+        start = t + self.config.vulnerable
+        tx = (start, start + self._dur[i], i)
+        self._on_air(tx, t)
+        self._state[i], self._tx[i] = AIR, tx
+        self._count["control_slots" if self._flow[i] == CONTROL else "data_slots"][i] += 1
+        self._push(tx[1], END, i)
+
+    def _on_air(self, tx: Air, t: float) -> None:
+        horizon = t - self._horizon
+        self._air = [a for a in self._air if a[1] > horizon]
+        self._air.append(tx)
+
+    def _end(self, i: int, t: float) -> None:
+        """A frame's end: who decoded it, the ACK, and what became of the frame."""
+        tx = self._tx[i]
+        assert tx is not None
+        hop = self._hop[i]
+        over = [a for a in self._air if a is not tx and a[0] < t and a[1] > tx[0]]
+        receivers = [r for r in range(self.n) if r != i] if hop == BROADCAST else [hop]
+        ok = [r for r in receivers if self._decoded(i, r, over)]
+        if hop == BROADCAST:
+            frame = self._ctl[i]
+            assert frame is not None
+            self._ctl[i] = None
+            for r in ok:
+                self._deliver(r, frame.payload, self._dbm(i, r), t)
+            self._finish(i, t)
             return
-        if relay:
-            self._queue[i, f] -= 1
-            self._attempts[i, f] = 0
+        if not ok:
+            self._failed(i, t)
+            return
+        done = t + TURNAROUND + self.config.ack_time
+        self._on_air((t + TURNAROUND, done, hop), t)
+        if self._flow[i] == CONTROL:
+            self._control_hop(i, hop, t, done)
         else:
-            self._generated[f] += 1
+            self._data_hop(i, self._flow[i], hop, done)
+        self._finish(i, done)
+
+    def _decoded(self, i: int, r: int, over: list[Air]) -> bool:
+        alone = self._alive[r] and self._u() < self._success[i][r]
+        if not alone or not over:
+            return alone
+        if any(a[2] == r for a in over):  # the receiver was on the air meanwhile
+            heard = False
+        else:
+            heard = frame_decoded(self._snr[i][r], [self._snr[a[2]][r] for a in over], self._u(),
+                                  self._fading[i][r], self._rate)
+        if not heard:
+            self._count["collisions"][r] += 1
+        return heard
+
+    def _failed(self, i: int, t: float) -> None:
+        """No acknowledgement: retry after the ACK wait, or give up after ``mac_retries``."""
+        f = self._flow[i]
+        if f == CONTROL:
+            frame = self._ctl[i]
+            assert frame is not None
+            frame.attempts += 1
+            retry = frame.attempts <= self.config.mac_retries
+        else:
+            self._attempts[i][f] += 1
+            retry = self._attempts[i][f] <= self.config.mac_retries
+        if retry:
+            self._csma(i, t + ACK_WAIT)
+        else:
+            self._give_up(i, t + ACK_WAIT)
+
+    def _give_up(self, i: int, t: float) -> None:
+        """The MAC discards the frame in service (retries or channel access exhausted)."""
+        f = self._flow[i]
+        if f == CONTROL:
+            self._ctl[i] = None
+            self.control.dropped[i] += 1
+        else:
+            self._attempts[i][f] = 0
+            if self._sources[f] == i:
+                self._source_dropped(f)
+            else:
+                self._queue[i][f] -= 1
+                self._dropped[i][f] += 1
+        self._finish(i, t)
+
+    def _finish(self, i: int, t: float) -> None:
+        self._state[i], self._tx[i] = PIPE, None
+        self._push(t + self.config.pipeline, READY, i)
+
+    def _data_hop(self, i: int, f: int, j: int, done: float) -> None:
+        """A data frame of flow ``f`` acknowledged by ``j``."""
+        self._attempts[i][f] = 0
+        if self._sources[f] == i:
+            self._source_sent(f)
+        else:
+            self._queue[i][f] -= 1
         if j == self._dests[f]:
             self._delivered[f] += 1
-            out[f] += 1
-        elif j == self._sources[f]:
-            self._dropped[j, f] += 1
-        elif self._queue[j, f] >= self.queue_cap:
-            self._dropped[j, f] += 1
+            self._out[f] += 1
+        elif j == self._sources[f] or self._queue[j][f] >= self.queue_cap:
+            self._dropped[j][f] += 1  # a routing loop back to the source, or a full queue
         else:
-            self._queue[j, f] += 1
+            self._queue[j][f] += 1
+            if self._state[j] == IDLE:
+                self._push(done, WAKE, j)  # after its own acknowledgement
 
-    def _control(self, senders: IntArray, ok: BoolArray, now: float, links: LinkState) -> None:
-        if senders.size == 0:
+    def _control_hop(self, i: int, j: int, t: float, done: float) -> None:
+        frame = self._ctl[i]
+        assert frame is not None
+        self._ctl[i] = None
+        if j == frame.destination:
+            self._deliver(j, frame.payload, self._dbm(i, j), t)
             return
-        self._control_slots[senders] += 1
-        for r, i in enumerate(senders.tolist()):
-            frame = self.control.head(i)
-            if frame.destination == BROADCAST:
-                self.control.pop(i)
-                for rx in ok[r].nonzero()[0].tolist():
-                    self._deliver(rx, frame.payload, self._dbm(links, i, rx), now)
-                continue
-            hop = frame.receiver
-            if not ok[r, hop]:
-                frame.attempts += 1
-                if frame.attempts > self.config.mac_retries:
-                    self.control.drop_head(i)
-                continue
-            self.control.pop(i)
-            if hop == frame.destination:
-                self._deliver(hop, frame.payload, self._dbm(links, i, hop), now)
-            else:
-                frame.hop, frame.attempts = frame.hop + 1, 0
-                self.control.push(hop, frame)
+        frame.hop, frame.attempts = frame.hop + 1, 0
+        self.control.push(j, frame)
+        if self._state[j] == IDLE:
+            self._push(done, WAKE, j)
 
-    def _dbm(self, links: LinkState, sender: int, receiver: int) -> float:
+    def _dbm(self, sender: int, receiver: int) -> float:
         """Received power of a frame, dBm (what the XBee reports as RSSI)."""
-        return self.config.noise_dbm + 10.0 * math.log10(max(float(links.snr[sender, receiver]), 1e-30))
+        return self.config.noise_dbm + 10.0 * math.log10(max(self._snr[sender][receiver], 1e-30))
 
     def record(self) -> dict[str, Any]:
         """The medium's constants for run.json."""
         c = self.config
-        return {"model": "shared", "carrier_sense_snr": c.carrier_sense, "vulnerable_slots": c.vulnerable,
-                "mac_retries": c.mac_retries, "control_queue": c.control_queue, "max_age": c.max_age}
+        return {"model": "shared", "carrier_sense_snr": c.carrier_sense, "vulnerable_s": c.vulnerable,
+                "mac_retries": c.mac_retries, "control_queue": c.control_queue, "max_age": c.max_age,
+                "pipeline_s": c.pipeline, "byte_time_s": c.byte_time, "frame_overhead": c.frame_overhead,
+                "data_bytes": c.data_bytes, "unit_backoff_s": UNIT_BACKOFF, "turnaround_s": TURNAROUND,
+                "ack_wait_s": ACK_WAIT, "ack_bytes": round(c.ack_time / c.byte_time),
+                "min_be": MIN_BE, "max_be": MAX_BE, "max_csma_backoffs": MAX_CSMA_BACKOFFS}

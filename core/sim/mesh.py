@@ -2,12 +2,12 @@
 
 A control message (a neighbour broadcast, a position report, a coordinator command) is cut
 by the codec into radio frames of at most ``max_payload`` bytes; each frame is one
-:class:`ControlFrame` and takes one slot of the medium per hop. A robot hands a message to
-its radio when its own control loop produces it (:meth:`ControlQueues.hold` until then: the
-robots' loops are not synchronised). Every radio keeps its frames
-in one FIFO of ``capacity`` frames (a full queue drops its oldest frame) and sends them before
-any data; a frame older than ``max_age`` seconds is discarded (the receiver's reassembler
-would drop it).
+:class:`ControlFrame` and is sent once per hop, with CSMA-CA like any frame (:mod:`.medium`).
+A robot hands a message to its radio when its own control loop produces it
+(:meth:`ControlQueues.hold` until then: the robots' loops are not synchronised). Every radio
+keeps its frames in one FIFO of ``capacity`` frames (a full queue drops its oldest frame) and
+sends them before any data; a frame older than ``max_age`` seconds is discarded (the
+receiver's reassembler would drop it).
 
 * A **broadcast** (the neighbour messages) goes one hop, once, unacknowledged: every robot
   that decodes it gets it (IEEE 802.15.4 broadcasts, and the XBee 802.15.4 firmware with
@@ -84,12 +84,19 @@ class ControlQueues:
         """Keep a frame with its robot until ``release`` (when the robot hands it to its radio)."""
         heapq.heappush(self._held, (release, next(self._order), node, frame))
 
-    def release(self, now: float) -> None:
-        """Hand every frame due by ``now`` to its radio."""
+    def release(self, now: float) -> list[int]:
+        """Hand every frame due by ``now`` to its radio; returns the radios that got one."""
         held = self._held
+        nodes: list[int] = []
         while held and held[0][0] <= now:  # (cheap when nothing is held)
             _, _, node, frame = heapq.heappop(self._held)
             self.push(node, frame)
+            nodes.append(node)
+        return nodes
+
+    def releases_before(self, until: float) -> list[float]:
+        """When the held frames due before ``until`` reach their radios, s."""
+        return [h[0] for h in self._held if h[0] < until]
 
     def push(self, node: int, frame: ControlFrame) -> None:
         """Queue a frame at a radio (its oldest frame is dropped when the queue is full)."""

@@ -1,23 +1,31 @@
-"""The shared medium's constants, its per-robot counters, and who hears whom in one slot.
+"""The shared medium's constants, its per-robot counters, and the reception rule of one frame.
 
 :class:`MediumConfig` holds the constants of ``simulation.medium`` in the units the medium
-works in (a slot, a linear SNR); :class:`MediumCounters` the per-robot counts the run log
-records; :func:`receptions` decides, for the radios on the air in one slot, which receptions
-the others leave possible (docs/channel.md, "The medium").
+works in (seconds, a linear SNR) next to the IEEE 802.15.4-2006 constants of the 2.4 GHz
+O-QPSK PHY and its unslotted CSMA-CA (module constants, docs/channel.md, "The medium");
+:class:`MediumCounters` the per-robot counts the run log records; :func:`frame_decoded`
+decides whether a listening radio decodes a frame that others overlapped in time.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from commsnav.core.arrays import BoolArray, FloatArray, IntArray
+from commsnav.core.arrays import FloatArray, IntArray
 from commsnav.core.mission.world_spec import MediumSpec
 
 RateAtSinr = Callable[[FloatArray], FloatArray]
+
+# IEEE 802.15.4-2006, 2.4 GHz O-QPSK PHY (62.5 ksymbol/s, 16 us a symbol, 2 symbols a byte)
+SYMBOL = 16e-6
+UNIT_BACKOFF = 20 * SYMBOL  # aUnitBackoffPeriod, 320 us
+TURNAROUND = 12 * SYMBOL  # aTurnaroundTime, RX <-> TX, 192 us
+ACK_BYTES = 11  # ACK frame: 5 bytes of MPDU + 6 of preamble, SFD and PHR
+ACK_WAIT = 54 * SYMBOL  # macAckWaitDuration: 20 + 12 + 10 (SHR) + 6 * 2 symbols, 864 us
+MIN_BE, MAX_BE, MAX_CSMA_BACKOFFS = 3, 5, 4  # macMinBE, macMaxBE, macMaxCSMABackoffs
 
 
 @dataclass(frozen=True)
@@ -26,14 +34,16 @@ class MediumConfig:
 
     Attributes:
         carrier_sense: CCA threshold as a linear SNR (energy over the noise floor), or None.
-        vulnerable: the vulnerable time as a fraction of a slot.
-        mac_retries: unicast retries after a failed attempt.
+        vulnerable: from a CCA to the frame it clears (CCA + turnaround), s.
+        mac_retries: unicast retries after a failed attempt (macMaxFrameRetries).
         control_queue: control frames a radio holds.
         max_age: control frames older than this are discarded, s.
-        slot_time: seconds per slot.
+        slot_time: seconds per slot of the simulator's accounting (``1 / packet_rate``).
         byte_time: seconds on the air per byte (8 / bitrate).
-        frame_overhead: bytes on the air around a frame's payload.
+        frame_overhead: bytes on the air around a frame's payload (PHY header included).
         noise_dbm: the channel's noise floor (received powers are reported in dBm).
+        pipeline: from the end of a frame's exchange to the radio's next CSMA, s.
+        data_bytes: payload bytes of a data frame unless its flow says otherwise.
     """
 
     carrier_sense: float | None
@@ -45,17 +55,25 @@ class MediumConfig:
     byte_time: float = 8.0 / 250_000.0
     frame_overhead: int = 23
     noise_dbm: float = -70.0
+    pipeline: float = 0.01657
+    data_bytes: int = 100
 
-    def airtime(self, payload_bytes: int) -> float:
-        """A control frame's time on the air as a fraction of a slot (at most 1)."""
-        return min(1.0, (self.frame_overhead + payload_bytes) * self.byte_time / self.slot_time)
+    def frame_time(self, payload_bytes: int) -> float:
+        """A frame's time on the air, s: its payload and overhead at the bitrate."""
+        return (self.frame_overhead + payload_bytes) * self.byte_time
+
+    @property
+    def ack_time(self) -> float:
+        """An acknowledgement's time on the air, s."""
+        return ACK_BYTES * self.byte_time
 
     @classmethod
     def from_spec(cls, spec: MediumSpec, noise_dbm: float, packet_rate: float) -> MediumConfig:
         """The constants of a mission's medium section."""
         cs = None if spec.carrier_sense_dbm is None else 10.0 ** ((spec.carrier_sense_dbm - noise_dbm) / 10.0)
-        return cls(cs, spec.vulnerable_time * packet_rate, spec.mac_retries, spec.control_queue,
-                   spec.max_age, 1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead, noise_dbm)
+        return cls(cs, spec.vulnerable_time, spec.mac_retries, spec.control_queue, spec.max_age,
+                   1.0 / packet_rate, 8.0 / spec.bitrate, spec.frame_overhead, noise_dbm, spec.pipeline,
+                   spec.max_payload)
 
 
 @dataclass(frozen=True)
@@ -63,11 +81,12 @@ class MediumCounters:
     """Per-robot counts since the start of the run (each (N,) int64).
 
     Attributes:
-        data_slots: slots in which the robot sent a data packet.
-        control_slots: slots in which it sent a control frame (its control airtime).
-        deferred: slots in which it wanted to send but sensed the medium busy.
+        data_slots: data frames the robot put on the air (every attempt, retries included).
+        control_slots: control frames it put on the air (its control airtime).
+        deferred: clear channel assessments that found the air busy (each one a backoff).
         collisions: receptions it lost to other transmissions (its own included).
         control_dropped: control frames it discarded (queue full, too old, retries, failure).
+        access_failures: frames it discarded after macMaxCSMABackoffs + 1 busy assessments.
     """
 
     data_slots: IntArray
@@ -75,8 +94,9 @@ class MediumCounters:
     deferred: IntArray
     collisions: IntArray
     control_dropped: IntArray
+    access_failures: IntArray
 
-    NAMES = ("data_slots", "control_slots", "deferred", "collisions", "control_dropped")
+    NAMES = ("data_slots", "control_slots", "deferred", "collisions", "control_dropped", "access_failures")
 
     @classmethod
     def zeros(cls, n: int) -> MediumCounters:
@@ -88,44 +108,23 @@ class MediumCounters:
         return {rid: {name: int(getattr(self, name)[i]) for name in self.NAMES} for i, rid in enumerate(ids)}
 
 
-def receptions(rows: IntArray, start: FloatArray, end: FloatArray, sig: FloatArray, u: FloatArray,
-               fading: FloatArray, rate: RateAtSinr) -> BoolArray:
-    """Which frames survive the others on the air (half-duplex, capture, SINR).
+def frame_decoded(signal: float, others: Sequence[float], u: float, fade: float, rate: RateAtSinr) -> bool:
+    """Whether a listening radio decodes a frame that other frames overlapped (capture, SINR).
+
+    The receiver locks onto the strongest of the overlapping frames (equal ones: neither) and
+    decodes it with probability ``clip(rate(S / (1 + I)) + fade, 0, 1)``, S the frame's SNR at
+    the receiver and I the sum of the overlapping frames' SNRs there. The caller handles the
+    frame alone (the link's success probability) and a receiver that was on the air itself.
 
     Args:
-        rows: (m,) the radios on the air, m >= 2.
-        start: (N,) when each radio's time on the air starts, fraction of the slot.
-        end: (N,) when it ends.
-        sig: (m, N) each transmitter's SNR at every radio.
-        u: (m, N) the reception draws.
-        fading: (N, N) this round's fast fading on the success probability.
+        signal: the frame's linear SNR at the receiver.
+        others: linear SNRs at the receiver of the frames that overlapped it in time (>= 1).
+        u: the reception's uniform draw.
+        fade: this round's fast fading on the link's success probability.
         rate: the channel's mean rate at a linear SINR.
-
-    Returns:
-        (m, N): frame of ``rows[a]`` decoded at radio r, as far as the others allow (the caller
-        also requires the draw to succeed alone and the receiver to be alive).
     """
-    if rows.size == 2:  # the common case, written out
-        a, b = int(rows[0]), int(rows[1])
-        if not (start[a] < end[b] and start[b] < end[a]):
-            return np.ones(sig.shape, dtype=np.bool_)
-        p = rate(sig / (1.0 + sig[::-1])) + fading[rows]
-        ok = (u < p) & (sig > sig[::-1])  # the stronger is captured (equal ones: neither)
-        ok[0, b] = ok[1, a] = False  # both on the air: neither hears the other
-        return np.asarray(ok, dtype=np.bool_)
-    s0, e0 = start[rows], end[rows]
-    overlap = (s0[:, None] < e0[None, :]) & (s0[None, :] < e0[:, None]) & _off_diagonal(rows.size)
-    if not overlap.any():
-        return np.ones(sig.shape, dtype=np.bool_)
-    listening = np.ones(sig.shape, dtype=np.bool_)
-    listening[:, rows] = ~overlap  # a radio on the air while a frame arrives misses it
-    others = overlap.astype(np.float64) @ sig  # SNR of the frames overlapping each one
-    # a receiver locks onto the strongest of the overlapping frames (equal ones: neither)
-    strongest = sig > np.where(overlap[:, :, None], sig[None, :, :], -1.0).max(axis=1)
-    p = rate(sig / (1.0 + others)) + fading[rows]
-    return np.asarray((u < p) & listening & strongest, dtype=np.bool_)
-
-
-@functools.lru_cache(maxsize=64)
-def _off_diagonal(m: int) -> BoolArray:
-    return ~np.eye(m, dtype=np.bool_)
+    if any(o >= signal for o in others):
+        return False
+    sinr = signal / (1.0 + sum(others))
+    p = float(rate(np.array([sinr]))[0]) + fade
+    return u < min(1.0, max(0.0, p))

@@ -5,6 +5,8 @@ The same cases run on the ideal network (core/sim/network.py) and the shared med
 is counted as lost, a failed robot neither sends nor receives, a packet routed back to its own
 source is dropped there (not queued at the source), and every packet is accounted for.
 The layout is a 5 m chain 0 - 1 - 2 on the medium tests' physical channel (links ~1).
+In the shared medium alpha routes but does not ration a relay's airtime (a relay forwards
+what it holds), so a relay's queue builds up when its out-link is worse than its in-link.
 """
 
 from __future__ import annotations
@@ -13,9 +15,9 @@ import numpy as np
 import pytest
 from medium_links import CH, SLOT, config, dbm_at, links
 
-from commsnav.core.sim import medium as medium_module
 from commsnav.core.sim.medium import SharedMedium
 from commsnav.core.sim.network import PacketNetwork
+from commsnav.core.sim.radio import MediumCounters
 
 X = [[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]
 SOURCE, RELAY, DEST = 0, 1, 2
@@ -24,10 +26,12 @@ SOURCE, RELAY, DEST = 0, 1, 2
 class Net:
     """One interface over both networks: ``advance(alpha, alive, slots)``."""
 
-    def __init__(self, kind, seed=0):
+    def __init__(self, kind, seed=0, relay_fade=0.0):
         self.kind = kind
         rng = np.random.default_rng(seed)
-        state = links(X)
+        fade = np.zeros((3, 3))
+        fade[RELAY, DEST] = relay_fade
+        state = links(X, fade)
         if kind == "ideal":
             self.net: PacketNetwork | SharedMedium = PacketNetwork(3, [(SOURCE, DEST)], 200, rng)
             self._p = state.success
@@ -61,20 +65,12 @@ def chain(up, down):
 
 
 ALL = [True, True, True]
-KINDS = ["ideal", "shared", "shared-vector"]
-
-
-@pytest.fixture(autouse=True)
-def vector_path(request, monkeypatch):
-    """``shared-vector``: the medium's array path for every slot (it takes over above 4 senders)."""
-    kind = request.node.callspec.params.get("kind") if hasattr(request.node, "callspec") else None
-    if kind == "shared-vector":
-        monkeypatch.setattr(medium_module, "SCALAR_SENDERS", 0)
+KINDS = ["ideal", "shared"]
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_failed_relay_stops_delivery_and_its_queue_is_lost(kind):
-    net = Net(kind)
+    net = Net(kind, relay_fade=-0.7)  # the shared medium: the relay's out-link succeeds 0.3
     alpha = chain(0.8, 0.2)  # more comes in than goes out: the relay's queue builds up
     assert net.advance(alpha, ALL, 1500) > 50
     queued = int(net.net.queues[RELAY, 0])
@@ -121,8 +117,9 @@ def test_a_packet_routed_back_to_its_source_is_dropped_there(kind):
     assert nw.generated[0] == net.accounted()
 
 
-def test_the_array_path_of_the_medium_is_the_scalar_path_draw_for_draw(monkeypatch):
-    """Six radios without carrier sense (many senders per slot), random routing and failures."""
+def test_the_medium_is_determined_by_its_seed():
+    """Six radios without carrier sense, random routing and failures: the same seed gives the
+    same run draw for draw, another seed another run."""
     x = [[0.0, 0.0], [4.0, 0.0], [8.0, 0.0], [0.0, 4.0], [4.0, 4.0], [8.0, 4.0]]
     flows = [(0, 5), (3, 2)]
     plan = np.random.default_rng(7)
@@ -132,18 +129,19 @@ def test_the_array_path_of_the_medium_is_the_scalar_path_draw_for_draw(monkeypat
         alpha /= np.maximum(alpha.reshape(6, -1).sum(1), 1.0)[:, None, None]
         calls.append((alpha, plan.uniform(size=6) < 0.9))
 
-    def run(scalar):
-        monkeypatch.setattr(medium_module, "SCALAR_SENDERS", scalar)
-        m = SharedMedium(6, flows, 4, config(None, retries=2), np.random.default_rng(11), CH.mean_at_sinr,
+    def run(seed):
+        m = SharedMedium(6, flows, 4, config(None, retries=2), np.random.default_rng(seed), CH.mean_at_sinr,
                          lambda *a: None)
         m.set_links(links(x))
         for i, (alpha, alive) in enumerate(calls):
             m.advance(alpha, alive, 3, 3 * i * SLOT)
         return m
 
-    a, b = run(10), run(0)
+    a, b, c = run(11), run(11), run(12)
     for name in ("generated", "delivered", "queues", "dropped", "lost"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for name in MediumCounters.NAMES:
+        assert np.array_equal(getattr(a.counters(), name), getattr(b.counters(), name)), name
     assert a.dropped[0, 0] + a.dropped[3, 1] > 0  # packets did come back to their sources
     assert a.delivered.sum() > 0 and a.lost.sum() > 0
-    assert np.array_equal(a.counters().collisions, b.counters().collisions)
+    assert not np.array_equal(a.counters().collisions, c.counters().collisions)

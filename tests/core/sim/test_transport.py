@@ -91,7 +91,8 @@ def test_a_multi_hop_command_arrives_intact_at_its_robot_only():
     inboxes = t.collect(links(x), np.ones(3, bool), np.random.default_rng(0))
     assert inboxes[0] == [] and inboxes[1] == []
     (got,) = inboxes[2]
-    assert got.message.robot == 2 and got.t >= SLOT  # two hops: two slots
+    cfg = m.config  # two hops: two frames on the air, the first one's acknowledgement between them
+    assert got.message.robot == 2 and got.t >= 2 * cfg.frame_time(0) + cfg.ack_time
     assert got.message.waypoint == 7 and np.array_equal(got.message.target, [1.0, 2.0])
     assert m.counters().control_slots[1] >= 1  # the relay forwarded it
 
