@@ -12,7 +12,10 @@ which a loaded machine disturbs less). Targets: the new world costs at most 2x t
 and hybrid on levine-corner stays at or above 40x real time. Then the hybrid system in both
 worlds on the open room of bench/plan.py with N robots in all. Every row is measured in the
 same process, the old and new runs alternating, so the ratios compare like with like on a
-loaded machine.
+loaded machine. Last, the hybrid on levine-corner in the default world with the medium of the
+``main`` branch (the slotted one, loaded from git by ``bench/old_medium.py``) against this
+tree's event-driven medium, with the events the new one handled per simulated second (the
+cost of its finer timing). Target: the new medium at no less than the old one's speed.
 """
 
 from __future__ import annotations
@@ -23,11 +26,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from old_medium import old_medium  # noqa: E402
 from plan import open_mission  # noqa: E402
 
 from commsnav.core.control.configs import WaypointSchedule  # noqa: E402
@@ -35,6 +40,7 @@ from commsnav.core.mission import Mission  # noqa: E402
 from commsnav.core.mission.loader import load_mission  # noqa: E402
 from commsnav.core.mission.variants import old_world  # noqa: E402
 from commsnav.core.planner import plan_mission  # noqa: E402
+from commsnav.core.sim import runner  # noqa: E402
 from commsnav.core.sim.runner import run_to_end, simulate  # noqa: E402
 from commsnav.core.sim.systems import SYSTEMS, make_team  # noqa: E402
 
@@ -60,6 +66,47 @@ def compare(mission: Mission, wp: WaypointSchedule, system: str, duration: float
         xs_old.append(speed(old, wp, system, duration, clock))
         xs_new.append(speed(new, wp, system, duration, clock))
     return statistics.median(xs_old), statistics.median(xs_new)
+
+
+def medium_speed(mission: Mission, wp: WaypointSchedule, duration: float, clock: str) -> tuple[float, float]:
+    """Speed-up over real time of the hybrid, and the medium's events per simulated second."""
+    from commsnav.core.sim import transport
+
+    made: list[Any] = []
+    build = transport.build_network
+
+    def keep(*args: Any, **kwargs: Any) -> Any:
+        medium, carrier = build(*args, **kwargs)
+        made.append(medium)
+        return medium, carrier
+
+    transport.build_network = keep  # type: ignore[assignment]
+    runner.build_network = keep  # type: ignore[attr-defined]
+    try:
+        team = make_team("hybrid", mission, wp)
+        gen = simulate(mission, team, np.random.default_rng(0), duration)
+        now = CLOCK[clock]
+        t0 = now()
+        simulated = run_to_end(gen).duration
+        x = simulated / (now() - t0)
+    finally:
+        transport.build_network = build  # type: ignore[assignment]
+        runner.build_network = build  # type: ignore[attr-defined]
+    events = getattr(made[0], "events", 0) if made else 0
+    return x, events / simulated
+
+
+def compare_media(mission: Mission, wp: WaypointSchedule, duration: float, repeats: int,
+                  clock: str) -> tuple[float, float, float]:
+    """Median speed-ups (main's medium, this medium) and this medium's events per second."""
+    xs_old, xs_new, rates = [], [], []
+    for _ in range(repeats):
+        with old_medium():
+            xs_old.append(medium_speed(mission, wp, duration, clock)[0])
+        x, rate = medium_speed(mission, wp, duration, clock)
+        xs_new.append(x)
+        rates.append(rate)
+    return statistics.median(xs_old), statistics.median(xs_new), statistics.median(rates)
 
 
 def main() -> None:
@@ -98,6 +145,15 @@ def main() -> None:
             room_wp = WaypointSchedule.from_plan(plan_mission(room, seed=0))
             x_old, x_new = compare(room, room_wp, "hybrid", args.duration, args.repeats, args.clock)
             print(f"{n:>3} {x_old:>11.1f} {x_new:>11.1f} {x_old / x_new:>13.2f}")
+
+    print(f"\n## hybrid on levine-corner, default world: main's slotted medium against this one "
+          f"({args.duration:.0f} s)")
+    x_old, x_new, rate = compare_media(corner, wp, args.duration, args.repeats, args.clock)
+    print(f"{'old medium x real':>18} {'new medium x real':>18} {'new/old speed':>14} "
+          f"{'events per sim s':>17}")
+    print(f"{x_old:>18.1f} {x_new:>18.1f} {x_new / x_old:>14.2f} {rate:>17.0f}")
+    verdict = "OK" if x_new >= x_old else "MISSED"
+    print(f"target: the new medium at no less than the old one's speed: {verdict}")
 
 
 if __name__ == "__main__":

@@ -28,15 +28,17 @@ PACKET_RATE = 50.0  # the simulator's slots per second (accounting only)
 
 @dataclass(frozen=True)
 class Broadcaster:
-    """A radio that broadcasts one control frame of ``payload_bytes`` every ``1 / hz`` s.
+    """A radio that broadcasts a message of ``frames`` control frames every ``1 / hz`` s.
 
-    Each frame reaches the radio at a uniformly random time within its period (the robots'
+    Every frame carries ``payload_bytes`` (a codec chunk, at most the medium's ``max_payload``).
+    Each message reaches the radio at a uniformly random time within its period (the robots'
     control loops are not synchronised), as the simulator's neighbour messages do.
     """
 
     node: int
     payload_bytes: int
     hz: float
+    frames: int = 1
 
 
 @dataclass(frozen=True)
@@ -151,9 +153,9 @@ def run_layout(
         for b, cast in enumerate(broadcasters):
             while due[b] < t + 1.0 / PACKET_RATE:  # every period that starts in this slot
                 release = due[b] + float(phase.uniform(0.0, 1.0 / cast.hz))
-                m.send_control(cast.node, None, [bytes(cast.payload_bytes)], t, release)
+                m.send_control(cast.node, None, [bytes(cast.payload_bytes)] * cast.frames, t, release)
                 due[b] += 1.0 / cast.hz
-                sent += 1
+                sent += cast.frames
         m.advance(alpha, alive, 1, t)
     return LayoutResult(slots / PACKET_RATE, m.delivered, m.generated, m.dropped.sum(axis=0), m.counters(),
                         sent, heard)

@@ -135,6 +135,11 @@ class SharedMedium(FlowLedger):
         self._alive = [True] * n
         self._out = [0] * k
 
+    @property
+    def events(self) -> int:
+        """Events scheduled so far (backoffs, frame ends, pipelines, wake-ups)."""
+        return self._seq
+
     def counters(self) -> MediumCounters:
         """The per-robot counters so far."""
         c = self._count
