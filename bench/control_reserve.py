@@ -11,7 +11,9 @@ and rate: the message's bytes and frames, the air the broadcasts hold (frames se
 airtime over the duration, summed: above 1 when frames overlap), the share of broadcast
 frames every other robot
 decoded, and the data link's delivered frames per second against the same link with no
-broadcasts (its loss). Each row is one run of ``commsnav.core.sim.layout.run_layout``;
+broadcasts (its loss), and its loss when robots 0 and 1 stay silent (what the others'
+broadcasts cost it on the air; the rest is the data sender's own pipeline spent on its own
+messages). Each row is one run of ``commsnav.core.sim.layout.run_layout``;
 default medium (CCA -44 dBm), and with carrier sense over the team (-75 dBm).
 """
 
@@ -35,13 +37,11 @@ def grid(n: int, step: float = 3.0) -> np.ndarray:
     return np.array([[step * (i % cols), step * (i // cols)] for i in range(n)], dtype=np.float64)
 
 
-def message_frames(n: int, k: int, max_payload: int) -> tuple[int, int, int]:
-    """(bytes of the encoded message, frames, payload bytes per frame) of a neighbour message."""
-    body = NeighbourMessage(0, 0.5, np.zeros(2), np.zeros(k), np.full((n, k), 0.5))
-    size = len(codec.encode_body(body))
-    frames = codec.chunk_count(size, max_payload)
-    chunks = codec.chunk_body(codec.encode_body(body), 0, 0, 0xBEEF, max_payload)
-    return size, frames, max(len(c) for c in chunks)
+def message_frames(n: int, k: int, max_payload: int) -> tuple[int, tuple[int, ...]]:
+    """(bytes of the encoded message, payload bytes of each of its frames) of a neighbour message."""
+    body = codec.encode_body(NeighbourMessage(0, 0.5, np.zeros(2), np.zeros(k), np.full((n, k), 0.5)))
+    chunks = codec.chunk_body(body, 0, 0, 0xBEEF, max_payload)
+    return len(body), tuple(len(c) for c in chunks)
 
 
 def main() -> None:
@@ -52,22 +52,25 @@ def main() -> None:
     args = parser.parse_args()
     print(f"## neighbour messages of N robots beside one saturated 3 m data link, {args.duration:.0f} s")
     print(f"{'medium':<10} {'N':>3} {'Hz':>4} {'msg B':>6} {'frames':>6} {'air (sum)':>9} {'decoded':>8} "
-          f"{'data fps':>9} {'alone fps':>9} {'data loss':>9}")
+          f"{'data fps':>9} {'alone fps':>9} {'data loss':>9} {'loss, 0-1 silent':>16}")
     for label, spec in (("CCA -44", MediumSpec()), ("CCA -75", MediumSpec(carrier_sense_dbm=-75.0))):
         for n in (5, 10, 20):
             x = grid(n)
             alone = run_layout(x, CHANNEL, [[0, 1]], medium=spec, duration=args.duration, seed=args.seed)
-            size, frames, chunk = message_frames(n, 1, spec.max_payload)
+            size, chunks = message_frames(n, 1, spec.max_payload)
+            frames, frame_air = len(chunks), sum(spec.frame_overhead + c for c in chunks) * 8 / spec.bitrate
             for hz in (10.0, 5.0):
-                casts = [Broadcaster(i, chunk, hz, frames) for i in range(n)]
+                casts = [Broadcaster(i, chunks, hz) for i in range(n)]
                 r = run_layout(x, CHANNEL, [[0, 1]], medium=spec, broadcasters=casts, duration=args.duration,
                                seed=args.seed)
                 sent = int(r.counters.control_slots.sum())
-                air = sent * (spec.frame_overhead + chunk) * 8 / spec.bitrate / r.seconds
+                air = sent / frames * frame_air / r.seconds
                 decoded = r.broadcasts_heard.sum() / max(1, sent * (n - 1))
                 data, lone = r.delivered_fps[0], alone.delivered_fps[0]
+                others = run_layout(x, CHANNEL, [[0, 1]], medium=spec, broadcasters=casts[2:],
+                                    duration=args.duration, seed=args.seed).delivered_fps[0]
                 print(f"{label:<10} {n:>3} {hz:>4.0f} {size:>6} {frames:>6} {air:>9.3f} {decoded:>8.2f} "
-                      f"{data:>9.1f} {lone:>9.1f} {1 - data / lone:>9.2f}")
+                      f"{data:>9.1f} {lone:>9.1f} {1 - data / lone:>9.2f} {1 - others / lone:>16.2f}")
 
 
 if __name__ == "__main__":

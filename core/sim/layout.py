@@ -28,17 +28,17 @@ PACKET_RATE = 50.0  # the simulator's slots per second (accounting only)
 
 @dataclass(frozen=True)
 class Broadcaster:
-    """A radio that broadcasts a message of ``frames`` control frames every ``1 / hz`` s.
+    """A radio that broadcasts a message every ``1 / hz`` s, one control frame per payload size.
 
-    Every frame carries ``payload_bytes`` (a codec chunk, at most the medium's ``max_payload``).
-    Each message reaches the radio at a uniformly random time within its period (the robots'
-    control loops are not synchronised), as the simulator's neighbour messages do.
+    ``payload_bytes`` are the message's frames (codec chunks, each at most the medium's
+    ``max_payload``), e.g. ``(50,)`` for a one-frame message. Each message reaches the radio at
+    a uniformly random time within its period (the robots' control loops are not
+    synchronised), as the simulator's neighbour messages do.
     """
 
     node: int
-    payload_bytes: int
+    payload_bytes: tuple[int, ...]
     hz: float
-    frames: int = 1
 
 
 @dataclass(frozen=True)
@@ -153,9 +153,9 @@ def run_layout(
         for b, cast in enumerate(broadcasters):
             while due[b] < t + 1.0 / PACKET_RATE:  # every period that starts in this slot
                 release = due[b] + float(phase.uniform(0.0, 1.0 / cast.hz))
-                m.send_control(cast.node, None, [bytes(cast.payload_bytes)] * cast.frames, t, release)
+                m.send_control(cast.node, None, [bytes(size) for size in cast.payload_bytes], t, release)
                 due[b] += 1.0 / cast.hz
-                sent += cast.frames
+                sent += len(cast.payload_bytes)
         m.advance(alpha, alive, 1, t)
     return LayoutResult(slots / PACKET_RATE, m.delivered, m.generated, m.dropped.sum(axis=0), m.counters(),
                         sent, heard)
