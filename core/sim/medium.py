@@ -1,14 +1,17 @@
 """The shared radio medium: one half-duplex IEEE 802.15.4 channel for the whole team (the XBee).
 
-Every radio runs the 802.15.4 MAC on the same channel; :meth:`SharedMedium.advance` simulates
-it event by event (docs/channel.md, "The medium"), the constants in :mod:`.radio`:
+Every radio runs the 802.15.4 MAC (:mod:`.mac`) on the same channel;
+:meth:`SharedMedium.advance` simulates it event by event (docs/channel.md, "The medium"), the
+constants in :mod:`.radio`:
 
 1. **What a radio sends.** A radio that holds a frame contends for the channel: control
    frames first (:mod:`.mesh`), then data. The routing decides *where* a data frame goes: a
    node holding frames of several flows picks one in proportion to its share
    ``sum_j alpha[i, j, k]`` for that flow, and its next hop j in proportion to
    ``alpha[i, j, k]`` (a routing table). The MAC decides *when*. A relay holds what it
-   received; a source holds a frame when its flow's ledger says so (backlogged here).
+   received; a source holds a frame when its flow's ledger says so (``_source_holds``,
+   ``_source_next``, ``_source_sent``, ``_source_dropped``: backlogged here, a stream's
+   finite source overrides them).
 2. **Unslotted CSMA-CA.** Before each attempt the radio waits a random number of backoff
    periods (``0 .. 2**BE - 1`` of 320 us, BE from macMinBE 3), then makes a clear channel
    assessment (mode 1): the summed power of the frames on the air at that instant against
@@ -40,7 +43,6 @@ within a call. All draws come from one generator in event order, so a seed fixes
 from __future__ import annotations
 
 import bisect
-import heapq
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -48,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
+from commsnav.core.sim.mac import CONTROL, IDLE, RELEASE, WAKE, Radios
 from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_hops, route
 from commsnav.core.sim.network import SHARE_TOL, FlowLedger
 from commsnav.core.sim.radio import (
@@ -60,19 +63,13 @@ from commsnav.core.sim.radio import (
     MediumConfig,
     MediumCounters,
     RateAtSinr,
-    frame_decoded,
 )
 from commsnav.core.sim.truth import LinkState
 
 Deliver = Callable[[int, bytes, float, float], None]  # (receiver, frame payload, received dBm, time)
-IDLE, CSMA, AIR, PIPE = 0, 1, 2, 3  # a radio's state
-CCA, END, READY, WAKE, RELEASE = 0, 1, 2, 3, 4  # event kinds
-CONTROL = -1  # the flow of a control frame in service
-POOL = 4096  # uniform draws taken from the generator at once
-Air = tuple[float, float, int]  # (start, end, sender) of a transmission
 
 
-class SharedMedium(FlowLedger):
+class SharedMedium(FlowLedger, Radios):
     """Queues, control frames, radios and counters of the shared medium (module docstring)."""
 
     def __init__(self, n: int, flows: Sequence[tuple[int, int]], queue_cap: int, config: MediumConfig,
@@ -95,10 +92,9 @@ class SharedMedium(FlowLedger):
         Raises:
             ValueError: on bad sizes, indices or a flow whose source is its destination.
         """
-        super().__init__(n, flows, queue_cap)
+        FlowLedger.__init__(self, n, flows, queue_cap)
         k = self.k
-        self.config = config
-        self._rng, self._rate, self._deliver = rng, rate_at_sinr, deliver
+        self._deliver = deliver
         sizes = [config.data_bytes] * k if payload_bytes is None else [int(b) for b in payload_bytes]
         if len(sizes) != k or min(sizes) < 0:
             raise ValueError(f"expected {k} payload sizes >= 0, got {payload_bytes}")
@@ -112,33 +108,14 @@ class SharedMedium(FlowLedger):
         self._dropped: list[list[int]] = [[0] * k for _ in range(n)]
         self._lost: list[list[int]] = [[0] * k for _ in range(n)]
         self.control = ControlQueues(n, config.control_queue, config.max_age)
-        self._count = {name: [0] * n for name in MediumCounters.NAMES if name != "control_dropped"}
-        # every radio: state, event generation, CSMA (NB, BE), the frame in service
-        self._state, self._gen = [IDLE] * n, [0] * n
-        self._nb, self._be = [0] * n, [MIN_BE] * n
-        self._flow, self._hop, self._dur = [0] * n, [0] * n, [0.0] * n
-        self._tx: list[Air | None] = [None] * n
+        Radios.__init__(self, n, config, rng, rate_at_sinr)
         self._ctl: list[ControlFrame | None] = [None] * n  # a control frame in service
-        self._air: list[Air] = []
-        self._horizon = config.frame_time(127) + config.vulnerable
-        self._events: list[tuple[float, int, int, int, int]] = []
-        self._seq = 0
-        self._pool, self._next = np.empty(0), 0
         self._links: LinkState | None = None
-        self._snr: list[list[float]] = []
-        self._success: list[list[float]] = []
-        self._fading: list[list[float]] = []
         self._routes: IntArray | None = None
-        self._sensing = False
         self._alpha: FloatArray | None = None
         self._table: list[list[tuple[list[int], list[float]] | None]] = [[None] * k for _ in range(n)]
         self._alive = [True] * n
         self._out = [0] * k
-
-    @property
-    def events(self) -> int:
-        """Events scheduled so far (backoffs, frame ends, pipelines, wake-ups)."""
-        return self._seq
 
     def counters(self) -> MediumCounters:
         """The per-robot counters so far."""
@@ -150,11 +127,7 @@ class SharedMedium(FlowLedger):
     def set_links(self, links: LinkState) -> None:
         """The true links until the next call (the world redraws them every round)."""
         self._links, self._routes = links, None
-        self._snr, self._success = links.snr.tolist(), links.success.tolist()
-        self._fading = links.fading.tolist()
-        cs = self.config.carrier_sense
-        # can any radio ever sense the others (even all of them at once)? if not, skip CCA sums
-        self._sensing = cs is not None and bool(links.snr.sum(axis=0).max() >= cs)
+        self._radio_links(links)
 
     def send_control(self, origin: int, destination: int | None, payloads: Sequence[bytes], now: float,
                      release: float | None = None) -> None:
@@ -213,6 +186,10 @@ class SharedMedium(FlowLedger):
         """Whether the source of ``flow`` holds a frame at ``now``."""
         return True
 
+    def _source_next(self, flow: int, now: float) -> float:
+        """When, after ``now``, the source of ``flow`` next holds a frame (inf: not by itself)."""
+        return math.inf
+
     def _source_sent(self, flow: int) -> None:
         """A frame of ``flow`` left its source (acknowledged by the first hop)."""
         self._generated[flow] += 1
@@ -258,36 +235,9 @@ class SharedMedium(FlowLedger):
         for i in range(n):
             if self._state[i] == IDLE and self._alive[i]:
                 self._serve(i, now)
-        events = self._events
-        while events and events[0][0] < until:
-            t, _, kind, i, gen = heapq.heappop(events)
-            if kind == RELEASE:
-                for j in self.control.release(t):
-                    if self._state[j] == IDLE and self._alive[j]:
-                        self._serve(j, t)
-            elif kind == WAKE:
-                if self._state[i] == IDLE and self._alive[i]:
-                    self._serve(i, t)
-            elif gen == self._gen[i]:
-                if kind == CCA:
-                    self._cca(i, t)
-                elif kind == END:
-                    self._end(i, t)
-                else:
-                    self._state[i] = IDLE
-                    self._serve(i, t)
+        self._run(until)
         self._slots += slots
         return np.array(self._out, dtype=np.int64)
-
-    def _push(self, t: float, kind: int, node: int) -> None:
-        self._seq += 1
-        heapq.heappush(self._events, (t, self._seq, kind, node, self._gen[node]))
-
-    def _u(self) -> float:
-        if self._next >= self._pool.size:
-            self._pool, self._next = self._rng.random(POOL), 0
-        self._next += 1
-        return float(self._pool[self._next - 1])
 
     def _fail(self, i: int) -> None:
         """A dead radio loses what it holds and abandons what it was doing."""
@@ -312,6 +262,11 @@ class SharedMedium(FlowLedger):
             held = [f for f in range(self.k) if self._table[i][f] is not None and self._holds(i, f, t)]
             if not held:
                 self._state[i] = IDLE
+                for f in range(self.k):  # a stream's next frame wakes its source
+                    if self._sources[f] == i and self._table[i][f] is not None:
+                        due = self._source_next(f, t)
+                        if due < math.inf:
+                            self._push(max(due, t), WAKE, i)
                 return
             f = held[0]
             if len(held) > 1:  # in proportion to the node's share for each flow
@@ -323,42 +278,11 @@ class SharedMedium(FlowLedger):
             self._dur[i] = self._data_time[f]
         self._csma(i, t)
 
+    def _release(self, t: float) -> list[int]:
+        return self.control.release(t)
+
     def _holds(self, i: int, f: int, t: float) -> bool:
         return self._source_holds(f, t) if self._sources[f] == i else self._queue[i][f] > 0
-
-    def _csma(self, i: int, t: float) -> None:
-        self._state[i], self._nb[i], self._be[i] = CSMA, 0, MIN_BE
-        self._push(t + int(self._u() * (1 << MIN_BE)) * UNIT_BACKOFF, CCA, i)
-
-    def _cca(self, i: int, t: float) -> None:
-        """A clear channel assessment: transmit, back off, or give up."""
-        cs = self.config.carrier_sense
-        if cs is not None and self._sensing:
-            energy = 0.0
-            for start, end, b in self._air:
-                if start <= t < end and b != i:
-                    energy += self._snr[b][i]
-            if energy >= cs:
-                self._count["deferred"][i] += 1
-                self._nb[i] += 1
-                if self._nb[i] > MAX_CSMA_BACKOFFS:
-                    self._count["access_failures"][i] += 1
-                    self._give_up(i, t)
-                    return
-                self._be[i] = be = min(self._be[i] + 1, MAX_BE)
-                self._push(t + int(self._u() * (1 << be)) * UNIT_BACKOFF, CCA, i)
-                return
-        start = t + self.config.vulnerable
-        tx = (start, start + self._dur[i], i)
-        self._on_air(tx, t)
-        self._state[i], self._tx[i] = AIR, tx
-        self._count["control_slots" if self._flow[i] == CONTROL else "data_slots"][i] += 1
-        self._push(tx[1], END, i)
-
-    def _on_air(self, tx: Air, t: float) -> None:
-        horizon = t - self._horizon
-        self._air = [a for a in self._air if a[1] > horizon]
-        self._air.append(tx)
 
     def _end(self, i: int, t: float) -> None:
         """A frame's end: who decoded it, the ACK, and what became of the frame."""
@@ -386,19 +310,6 @@ class SharedMedium(FlowLedger):
         else:
             self._data_hop(i, self._flow[i], hop, done)
         self._finish(i, done)
-
-    def _decoded(self, i: int, r: int, over: list[Air]) -> bool:
-        alone = self._alive[r] and self._u() < self._success[i][r]
-        if not alone or not over:
-            return alone
-        if any(a[2] == r for a in over):  # the receiver was on the air meanwhile
-            heard = False
-        else:
-            heard = frame_decoded(self._snr[i][r], [self._snr[a[2]][r] for a in over], self._u(),
-                                  self._fading[i][r], self._rate)
-        if not heard:
-            self._count["collisions"][r] += 1
-        return heard
 
     def _failed(self, i: int, t: float) -> None:
         """No acknowledgement: retry after the ACK wait, or give up after ``mac_retries``."""
@@ -431,10 +342,6 @@ class SharedMedium(FlowLedger):
                 self._dropped[i][f] += 1
         self._finish(i, t)
 
-    def _finish(self, i: int, t: float) -> None:
-        self._state[i], self._tx[i] = PIPE, None
-        self._push(t + self.config.pipeline, READY, i)
-
     def _data_hop(self, i: int, f: int, j: int, done: float) -> None:
         """A data frame of flow ``f`` acknowledged by ``j``."""
         self._attempts[i][f] = 0
@@ -463,10 +370,6 @@ class SharedMedium(FlowLedger):
         self.control.push(j, frame)
         if self._state[j] == IDLE:
             self._push(done, WAKE, j)
-
-    def _dbm(self, sender: int, receiver: int) -> float:
-        """Received power of a frame, dBm (what the XBee reports as RSSI)."""
-        return self.config.noise_dbm + 10.0 * math.log10(max(self._snr[sender][receiver], 1e-30))
 
     def record(self) -> dict[str, Any]:
         """The medium's constants for run.json."""
