@@ -36,8 +36,9 @@ constants in :mod:`.radio`:
 Conservation holds per flow at all times: ``generated = delivered + queued + dropped + lost``
 (a frame counts in its sender's queue until its exchange ends). The simulator's slots only
 account time: ``advance(..., slots, now)`` runs the events of ``[now, now + slots *
-slot_time)`` and events beyond wait for the next call; links, routing and liveness are fixed
-within a call. All draws come from one generator in event order, so a seed fixes the run.
+slot_time)`` (from the end of the last call if that is later: calls never overlap) and events
+beyond wait for the next call; links, routing and liveness are fixed within a call. All draws
+come from one generator in event order, so a seed fixes the run.
 """
 
 from __future__ import annotations
@@ -112,6 +113,7 @@ class SharedMedium(FlowLedger, Radios):
         self._ctl: list[ControlFrame | None] = [None] * n  # a control frame in service
         self._links: LinkState | None = None
         self._routes: IntArray | None = None
+        self._clock = -math.inf  # where the last call ended, s
         self._alpha: FloatArray | None = None
         self._table: list[list[tuple[list[int], list[float]] | None]] = [[None] * k for _ in range(n)]
         self._alive = [True] * n
@@ -228,13 +230,17 @@ class SharedMedium(FlowLedger, Radios):
         self._out = [0] * self.k
         if slots == 0:
             return np.zeros(self.k, dtype=np.int64)
-        until = now + slots * self.config.slot_time
-        self.control.release(now)
+        # calls never overlap: a call starts where the last one ended if that is later than now,
+        # and what fell between the two (a motion step longer than its slots) is handled first
+        start = max(now, self._clock)
+        self._run(start)
+        until = self._clock = start + slots * self.config.slot_time
+        self.control.release(start)
         for t in self.control.releases_before(until):
-            self._push(max(t, now), RELEASE, 0)
+            self._push(max(t, start), RELEASE, 0)
         for i in range(n):
             if self._state[i] == IDLE and self._alive[i]:
-                self._serve(i, now)
+                self._serve(i, start)
         self._run(until)
         self._slots += slots
         return np.array(self._out, dtype=np.int64)

@@ -280,3 +280,19 @@ def test_a_lost_unicast_is_a_collision_at_its_receiver_only_and_a_frame_at_its_s
     run(lone, shares(2, 1, {(0, 1, 0): 1.0}), slots=600)
     sent = lone.counters().data_slots
     assert sent[1] == 0 and sent[0] == lone.delivered[0]  # a perfect 5 m link: one frame per packet
+
+
+def test_motion_steps_that_do_not_match_their_slots_neither_lose_nor_gain_air():
+    """The runner's schedule (50 ms steps of 2 or 3 slots starting at the step's time) carries a
+    relay chain as the contiguous slots do: calls never overlap, and events between them run."""
+    from commsnav.core.sim.network import slots_between
+
+    x = [[0, 0], [3, 0], [6, 0]]
+    alpha = shares(3, 1, {(0, 1, 0): 1.0, (1, 2, 0): 1.0})
+    steps = medium(x, [(0, 2)], config(cs_dbm=dbm_at(10.0)), seed=4)
+    alive, got, t = np.ones(3, dtype=bool), 0, 0.0
+    for _ in range(2000):
+        got += int(steps.advance(alpha, alive, slots_between(t, t + 0.05, 1 / SLOT), t)[0])
+        t += 0.05
+    contiguous = run(medium(x, [(0, 2)], config(cs_dbm=dbm_at(10.0)), seed=4), alpha, slots=5000)[0]
+    assert steps.slots == 5000 and got / 100.0 == pytest.approx(contiguous, rel=0.03)
