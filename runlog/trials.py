@@ -19,7 +19,7 @@ from commsnav.core.mission.task import TaskSpecResolved, resolve_task
 from commsnav.core.mission.team import flow_labels
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
-from commsnav.core.sim.radio import MediumCounters
+from commsnav.core.sim.radio import MediumCounters, mac_constants
 from commsnav.core.sim.runner import Tick, run_to_end, simulate
 from commsnav.core.sim.systems import CentralizedTeam, SystemName, make_team
 from commsnav.core.sim.truth import TrueWorld
@@ -123,7 +123,7 @@ def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, see
         # the trial's first draws, the same for every system (execute_trial draws them again)
         "world": TrueWorld.create(mission, trial_seed(seed, trial)).record(),
         "medium": {**sim.medium.model_dump(), "ideal_control": sim.control_is_ideal,
-                   "packet_rate": sim.packet_rate},
+                   "packet_rate": sim.packet_rate, "mac": mac_constants()},
         "kinematics": sim.kinematics.model_dump(),
         "localisation": sim.localisation.model_dump(),
     }

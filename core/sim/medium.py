@@ -56,14 +56,11 @@ from commsnav.core.sim.mesh import BROADCAST, ControlFrame, ControlQueues, next_
 from commsnav.core.sim.network import SHARE_TOL, FlowLedger
 from commsnav.core.sim.radio import (
     ACK_WAIT,
-    MAX_BE,
-    MAX_CSMA_BACKOFFS,
-    MIN_BE,
     TURNAROUND,
-    UNIT_BACKOFF,
     MediumConfig,
     MediumCounters,
     RateAtSinr,
+    mac_constants,
 )
 from commsnav.core.sim.truth import LinkState
 
@@ -383,6 +380,4 @@ class SharedMedium(FlowLedger, Radios):
         return {"model": "shared", "carrier_sense_snr": c.carrier_sense, "vulnerable_s": c.vulnerable,
                 "mac_retries": c.mac_retries, "control_queue": c.control_queue, "max_age": c.max_age,
                 "pipeline_s": c.pipeline, "byte_time_s": c.byte_time, "frame_overhead": c.frame_overhead,
-                "data_bytes": c.data_bytes, "unit_backoff_s": UNIT_BACKOFF, "turnaround_s": TURNAROUND,
-                "ack_wait_s": ACK_WAIT, "ack_bytes": round(c.ack_time / c.byte_time),
-                "min_be": MIN_BE, "max_be": MAX_BE, "max_csma_backoffs": MAX_CSMA_BACKOFFS}
+                "data_bytes": c.data_bytes, **mac_constants()}

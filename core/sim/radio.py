@@ -28,6 +28,13 @@ ACK_WAIT = 54 * SYMBOL  # macAckWaitDuration: 20 + 12 + 10 (SHR) + 6 * 2 symbols
 MIN_BE, MAX_BE, MAX_CSMA_BACKOFFS = 3, 5, 4  # macMinBE, macMaxBE, macMaxCSMABackoffs
 
 
+def mac_constants() -> dict[str, float | int]:
+    """The IEEE 802.15.4 constants the shared medium uses, for run.json (seconds, bytes)."""
+    return {"symbol_s": SYMBOL, "unit_backoff_s": UNIT_BACKOFF, "turnaround_s": TURNAROUND,
+            "ack_bytes": ACK_BYTES, "ack_wait_s": ACK_WAIT, "min_be": MIN_BE, "max_be": MAX_BE,
+            "max_csma_backoffs": MAX_CSMA_BACKOFFS}
+
+
 @dataclass(frozen=True)
 class MediumConfig:
     """The medium's constants (from ``simulation.medium`` and the channel's noise floor).
