@@ -7,8 +7,9 @@ number, the received power of its last frame, the time it was complete):
 
 * :class:`MediumTransport` (the default): every message is encoded with the radio's codec
   (:mod:`commsnav.core.control.codec`), cut into frames of ``max_payload`` bytes, and carried
-  by the :class:`~.medium.SharedMedium` in the same slots as the data: a frame costs a slot
-  per hop, can collide, be deferred, dropped or lost; each robot reassembles frames with the
+  by the :class:`~.medium.SharedMedium` on the same air as the data: a frame costs its
+  sender CSMA-CA and a pipeline per hop and everyone its airtime, can collide, back off, be
+  dropped or lost; each robot reassembles frames with the
   codec's :class:`~commsnav.core.control.codec.Reassembler`, so a message arrives only if all
   its frames did, and arrives once.
 * :class:`IdealTransport` (``simulation.ideal_control: true``, and always with the ideal
