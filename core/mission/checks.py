@@ -53,6 +53,13 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
                 f"{flow.source} -> {flow.destination} share the log label '{label}': rename a robot",
             )
         labels[label] = k
+        frame = spec.simulation.medium.max_payload
+        if flow.payload_bytes is not None and flow.payload_bytes > frame:
+            raise MissionError(
+                path, f"flows[{k}].payload_bytes",
+                f"{flow.payload_bytes} data bytes do not fit in one radio frame: expected at most "
+                f"simulation.medium.max_payload = {frame}",
+            )
 
     starts = np.array([r.start for r in spec.robots], dtype=np.float64)
     for i, r in enumerate(spec.robots):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from commsnav.core.mission.world_spec import KinematicsSpec, LocalisationSpec, MediumSpec, WorldSpec
 
@@ -62,12 +62,46 @@ class RobotSpec(_Strict):
         return self.role == "access_point" if self.static is None else self.static
 
 
+MAX_LOAD_FPS = 1000.0  # frames per second a source may offer (the largest packet_rate)
+MAX_PAYLOAD_BYTES = 255  # the largest radio frame's data bytes (simulation.medium.max_payload)
+SATURATE: Literal["saturate"] = "saturate"
+LoadFps = Annotated[float, Field(gt=0.0, le=MAX_LOAD_FPS)]
+
+
 class FlowSpec(_Strict):
-    """An end-to-end data rate the network must carry."""
+    """A stream from a source to a destination, of which at least the share a_min must arrive.
+
+    A flow that states no ``load_fps`` is ``saturate``: a backlogged source that always has a
+    frame to send, so its rate is what the routing and the medium can carry, in frames per slot
+    (the paper's normalised rate of eq. 1, 1.0 = a perfect link used all the time). That keeps
+    the meaning of every mission written before flows had a load; a stream of a stated load is
+    what a user means by "this video must arrive", and the bundled missions state theirs
+    (docs/reproduction.md, the rule for the stream load).
+    """
 
     source: RobotId = Field(description="Robot id that produces the data.")
     destination: RobotId = Field(description="Robot id that consumes it.")
-    a_min: Probability = Field(description="Minimum normalised rate, in (0, 1].")
+    a_min: Probability = Field(
+        description="Minimum rate, in (0, 1]: the share of the stream that must arrive (delivered over "
+        "offered frames); with load_fps: saturate, the delivered frames per slot.",
+    )
+    load_fps: LoadFps | Literal["saturate"] = Field(
+        default=SATURATE,
+        description="Frames per second the source offers, in (0, 1000], or 'saturate' (a backlogged "
+        "source, the default: the rate is then the capacity the routing carries, frames per slot).",
+    )
+    payload_bytes: int | None = Field(
+        default=None, ge=1, le=MAX_PAYLOAD_BYTES,
+        description="Data bytes per frame, 1..255, at most simulation.medium.max_payload "
+        "(null: the radio's data bytes per frame, simulation.medium.max_payload).",
+    )
+
+    @field_validator("load_fps", mode="before")
+    @classmethod
+    def _load_is_a_number_or_saturate(cls, value: object) -> object:
+        if isinstance(value, bool) or (isinstance(value, str) and value != SATURATE):
+            raise ValueError(f"expected frames per second in (0, {MAX_LOAD_FPS:g}] or 'saturate'")
+        return value
     confidence: float = Field(
         default=0.8,
         gt=0.5,

@@ -34,3 +34,14 @@ def flow_labels(mission: Mission) -> tuple[str, ...]:
 def flow_names(mission: Mission) -> tuple[str, ...]:
     """Readable flow names, e.g. ``("sensing -> ap",)``."""
     return tuple(f"{f.source} -> {f.destination}" for f in mission.spec.flows)
+
+
+def flow_loads(mission: Mission) -> tuple[float | None, ...]:
+    """Frames per second each flow's source offers, None for a backlogged (``saturate``) source."""
+    return tuple(None if f.load_fps == "saturate" else float(f.load_fps) for f in mission.spec.flows)
+
+
+def flow_payloads(mission: Mission) -> tuple[int, ...]:
+    """Data bytes per frame of each flow (the radio's data bytes per frame unless stated)."""
+    frame = mission.spec.simulation.medium.max_payload
+    return tuple(frame if f.payload_bytes is None else int(f.payload_bytes) for f in mission.spec.flows)

@@ -215,12 +215,15 @@ class SharedMedium(FlowLedger):
         targets = np.where(busy, choice // k, 0)
         flows = choice % k
         busy &= (targets != nodes) & alive
-        backlogged = busy & self._is_source[nodes, flows]  # sources always hold a packet
+        backlogged = busy & self._backlogged[nodes, flows]  # backlogged sources always hold a packet
         relaying = busy & ~backlogged  # a relay sends only what it holds
         control, queue, slot_time = self.control, self._queue, self.config.slot_time
+        arrivals = self._stream_arrivals(slots)  # FlowLedger: the streams' frames, None if all backlogged
         for s in range(slots):
             t = now + s * slot_time
             control.release(t)
+            if arrivals is not None:
+                self._admit(arrivals[s], alive)
             j, f = targets[s], flows[s]
             data = backlogged[s] | (relaying[s] & (queue[nodes, f] > 0))
             if control.pending.any():
@@ -313,7 +316,7 @@ class SharedMedium(FlowLedger):
             return
         dj, df = j[senders], f[senders]
         success = ok[np.arange(senders.size), dj]
-        relay = ~self._is_source[senders, df]
+        relay = ~self._backlogged[senders, df]
         # a relay's failed packet waits for a retry; after mac_retries retries it is dropped
         fi, ff = senders[relay & ~success], df[relay & ~success]
         self._attempts[fi, ff] += 1
@@ -340,7 +343,7 @@ class SharedMedium(FlowLedger):
 
     def _data_one(self, i: int, j: int, f: int, success: bool, out: IntArray) -> None:
         """The same as :meth:`_data` for a single sender, without the array machinery."""
-        relay = not self._is_source[i, f]
+        relay = not self._backlogged[i, f]
         if not success:
             if relay:
                 self._attempts[i, f] += 1

@@ -15,19 +15,27 @@ Model (one slot = one packet time; ``packet_rate`` slots per simulated second):
 * There are no collisions and no half-duplex constraint: the paper's model already treats the
   shares as orthogonal airtime. Within a slot every decision uses the queues as they were at
   its start; packets received in a slot can be forwarded from the next slot on.
-* Sources are backlogged: a video stream always has a packet to send, so the delivered rate
-  measures what routing and channel can carry rather than what the source offered. A packet of
-  flow k that is routed back to its own source is discarded (counted as dropped).
+* Sources (:class:`FlowLedger`): a flow's source is either **backlogged** (``saturate``: it
+  always has a packet to send, so the delivered rate measures what routing and channel can
+  carry) or a **stream** of a stated load: one frame per frame interval ``1 / load`` at a
+  uniform time within it (periodic with jitter, a video encoder's picture clock), into a source
+  queue of ``queue_cap`` frames; a frame that finds it full is dropped at the source (counted
+  in ``source_dropped`` and in ``dropped``). A stream's source sends only what its queue holds,
+  as a relay does. A packet of flow k that is routed back to its own source is discarded
+  (counted as dropped).
 * Relays queue what they forward, one FIFO of ``queue_cap`` packets per (node, flow); an arrival
   to a full queue is dropped. A failed node neither sends nor receives, and what it had queued
   is lost (counted).
 
 Rates are normalised as in the paper: 1.0 is one packet per slot, the rate of a perfect link
-used all the time. Conservation holds per flow at all times::
+used all the time (:class:`StreamWindow` turns a stream's count into the share of it that
+arrives). Conservation holds per flow at all times::
 
     generated = delivered + queued + dropped + lost
 
-where ``generated`` counts packets that left their source successfully.
+where ``generated`` counts, for a backlogged source, packets that left it successfully, and
+for a stream every frame its source offered (the source queue is part of ``queued``, its
+overflow part of ``dropped``).
 
 Implementation: the random draws and every node's choice are vectorised over all slots of an
 :meth:`PacketNetwork.advance` call and all nodes at once (alpha, p and alive are constant
@@ -68,15 +76,21 @@ def slots_between(t0: float, t1: float, packet_rate: float) -> int:
 
 
 class FlowLedger:
-    """The flows of a packet network and what became of their packets (shared by the networks).
+    """The flows of a packet network, their sources and what became of their packets.
 
+    Shared by the networks (the ideal :class:`PacketNetwork` and the shared medium).
     Subclasses keep ``_queue`` (N, K), ``_generated`` (K,), ``_delivered`` (K,), ``_dropped``
-    and ``_lost`` (N, K) as lists or arrays of ints, and count ``_slots``.
+    and ``_lost`` (N, K) as lists or arrays of ints, and count ``_slots``. Every source is
+    backlogged until :meth:`set_sources` gives some of them a load; then, per call of their
+    ``advance``, :meth:`_stream_arrivals` draws the frames the streams offer in its slots and
+    :meth:`_admit` puts one slot's frames into the source queues. ``_backlogged`` (N, K) says
+    which (node, flow) always holds a packet: a stream's source is not, it sends what it holds.
 
     Attributes:
         n: number of nodes.
         flows: (source, destination) node indices of every flow.
-        queue_cap: capacity of each relay queue, packets per (node, flow).
+        queue_cap: capacity of each relay queue and of each stream's source queue, packets
+            per (node, flow).
     """
 
     _queue: list[list[int]] | IntArray
@@ -101,6 +115,91 @@ class FlowLedger:
         self.flows: tuple[tuple[int, int], ...] = tuple((int(s), int(d)) for s, d in flows)
         self.queue_cap = int(queue_cap)
         self._slots = 0
+        k = len(self.flows)
+        self._backlogged = np.zeros((n, k), dtype=np.bool_)
+        self._backlogged[[s for s, _ in self.flows], np.arange(k)] = True
+        self._loads: tuple[float | None, ...] = (None,) * k
+        self._source_dropped = np.zeros(k, dtype=np.int64)
+        self._stream_rng: np.random.Generator | None = None
+        self._next_frame = np.zeros(k, dtype=np.int64)  # first frame index not drawn yet
+        self._pending: list[list[float]] = [[] for _ in range(k)]  # drawn, not yet arrived
+
+    def set_sources(self, loads: Sequence[float | None], rng: np.random.Generator) -> None:
+        """Give the flows their sources: a load in packets per slot, or None (backlogged).
+
+        Call before the first slot. A stream offers frame m at slot time ``(m + u_m) / load``
+        (u_m uniform in [0, 1), one draw per frame from ``rng``); it can be sent from the first
+        slot that starts at or after that time. Backlogged flows draw nothing, so a network
+        whose flows are all backlogged uses its generator exactly as without sources.
+
+        Args:
+            loads: (K,) packets per slot each source offers (> 0), or None for a backlog.
+            rng: the generator of the frames' times (the network's own).
+
+        Raises:
+            ValueError: on a wrong count or a load that is not positive and finite, or after
+                the first slot.
+        """
+        if len(loads) != self.k or self._slots:
+            raise ValueError(f"expected {self.k} loads before the first slot, got {len(loads)}")
+        for load in loads:
+            if load is not None and not (math.isfinite(load) and load > 0.0):
+                raise ValueError(f"a load must be a positive number of packets per slot, got {load}")
+        self._loads = tuple(None if x is None else float(x) for x in loads)
+        for f, (s, _) in enumerate(self.flows):
+            self._backlogged[s, f] = self._loads[f] is None
+        self._stream_rng = rng if any(x is not None for x in self._loads) else None
+
+    @property
+    def loads(self) -> tuple[float | None, ...]:
+        """(K,) packets per slot each stream offers, None for a backlogged source."""
+        return self._loads
+
+    @property
+    def ledger(self) -> FlowLedger:
+        """The ledger itself (the runner's handle on sources and counts)."""
+        return self
+
+    def _stream_arrivals(self, slots: int) -> IntArray | None:
+        """(slots, K) frames the streams offer in each of the next ``slots`` slots, or None.
+
+        None when every source is backlogged (nothing is drawn). Frames whose time falls later
+        are kept for the next call, so consecutive calls give the same frames as one long call.
+        """
+        if self._stream_rng is None or slots <= 0:
+            return None
+        start, end = self._slots, self._slots + slots
+        out = np.zeros((slots, self.k), dtype=np.int64)
+        for f, load in enumerate(self._loads):
+            if load is None:
+                continue
+            last = max(int(self._next_frame[f]), math.ceil(end * load))  # frames m < end * load
+            m = np.arange(int(self._next_frame[f]), last)
+            drawn = (m + self._stream_rng.random(m.size)) / load
+            times = np.concatenate([np.asarray(self._pending[f]), drawn])
+            self._next_frame[f] = last
+            at = np.ceil(times - 1e-9).astype(np.int64)  # the first slot starting at or after it
+            now = at < end
+            self._pending[f] = times[~now].tolist()
+            np.add.at(out[:, f], np.maximum(at[now] - start, 0), 1)
+        return out
+
+    def _admit(self, frames: IntArray, alive: BoolArray) -> None:
+        """Put one slot's offered frames (K,) into their source queues; a full queue drops them.
+
+        A failed source offers nothing (its stream stops with it).
+        """
+        for f in np.flatnonzero(frames).tolist():
+            s = self.flows[f][0]
+            if not alive[s]:
+                continue
+            count = int(frames[f])
+            room = max(0, self.queue_cap - int(self._queue[s][f]))
+            taken = min(room, count)
+            self._queue[s][f] += taken
+            self._generated[f] += count
+            self._dropped[s][f] += count - taken
+            self._source_dropped[f] += count - taken
 
     @property
     def k(self) -> int:
@@ -114,7 +213,7 @@ class FlowLedger:
 
     @property
     def queues(self) -> IntArray:
-        """(N, K) packets queued at every relay for every flow (sources' backlog excluded)."""
+        """(N, K) packets queued at every relay and stream source (a backlog is not counted)."""
         return np.array(self._queue, dtype=np.int64)
 
     @property
@@ -124,7 +223,7 @@ class FlowLedger:
 
     @property
     def generated(self) -> IntArray:
-        """(K,) packets that left their source successfully."""
+        """(K,) packets that left a backlogged source, or frames a stream's source offered."""
         return np.array(self._generated, dtype=np.int64)
 
     @property
@@ -136,6 +235,11 @@ class FlowLedger:
     def dropped(self) -> IntArray:
         """(N, K) packets dropped at each node: full queue, back at the source, retries exhausted."""
         return np.array(self._dropped, dtype=np.int64)
+
+    @property
+    def source_dropped(self) -> IntArray:
+        """(K,) frames a stream's source dropped because its queue was full (also in ``dropped``)."""
+        return self._source_dropped.copy()
 
     @property
     def lost(self) -> IntArray:
@@ -206,6 +310,7 @@ class PacketNetwork(FlowLedger):
         out = [0] * k
         if slots == 0:
             return np.zeros(k, dtype=np.int64)
+        arrivals = self._stream_arrivals(slots)
         # Every node's choice in every slot: index into the flattened (j, k) shares, n*k = idle.
         cum = np.cumsum(shares, axis=1)
         u = self._rng.random((slots, n, 2))
@@ -216,12 +321,33 @@ class PacketNetwork(FlowLedger):
         ok &= j != np.arange(n)[None, :]
         # Only successful transmissions can change state; walk them in slot order.
         ss, ii = np.nonzero(ok)
-        if ss.size:
-            jj = j[ss, ii].tolist()
-            kk = (choice[ss, ii] % k).tolist()
-            self._apply(ss.tolist(), ii.tolist(), jj, kk, out)
+        if arrivals is None:
+            if ss.size:
+                jj = j[ss, ii].tolist()
+                kk = (choice[ss, ii] % k).tolist()
+                self._apply(ss.tolist(), ii.tolist(), jj, kk, out)
+        else:
+            self._apply_streams(ss, ii, j[ss, ii], choice[ss, ii] % k, arrivals, alive, out)
         self._slots += slots
         return np.array(out, dtype=np.int64)
+
+    def _apply_streams(self, ss: IntArray, ii: IntArray, jj: IntArray, kk: IntArray, arrivals: IntArray,
+                       alive: BoolArray, out: list[int]) -> None:
+        """:meth:`_apply` with the streams' frames admitted to their source queues slot by slot.
+
+        The frames of slot s enter their queues before the transmissions of slot s, so the
+        successful candidates are applied in runs between the slots that bring frames.
+        """
+        sl, il, jl, kl = ss.tolist(), ii.tolist(), jj.tolist(), kk.tolist()
+        done = 0
+        for slot in np.flatnonzero(arrivals.any(axis=1)).tolist():
+            upto = int(np.searchsorted(ss, slot, side="left"))
+            if upto > done:
+                self._apply(sl[done:upto], il[done:upto], jl[done:upto], kl[done:upto], out)
+                done = upto
+            self._admit(arrivals[slot], alive)
+        if done < len(sl):
+            self._apply(sl[done:], il[done:], jl[done:], kl[done:], out)
 
     def _lose_dead(self, alive: BoolArray) -> None:
         for i in np.flatnonzero(~alive).tolist():
@@ -233,6 +359,7 @@ class PacketNetwork(FlowLedger):
     def _apply(self, ss: list[int], ii: list[int], jj: list[int], kk: list[int], out: list[int]) -> None:
         q, cap = self._queue, self.queue_cap
         sources, dests = self._sources, self._dests
+        backlogged = self._backlogged.tolist()
         pending: list[tuple[int, int]] = []
         current = ss[0]
         for s, i, j, f in zip(ss, ii, jj, kk, strict=True):
@@ -240,7 +367,7 @@ class PacketNetwork(FlowLedger):
                 self._receive(pending, cap)
                 pending.clear()
                 current = s
-            if i == sources[f]:
+            if backlogged[i][f]:
                 self._generated[f] += 1
             elif q[i][f] > 0:
                 q[i][f] -= 1
@@ -324,3 +451,58 @@ class SlidingRate:
         if self._filled == 0:
             return np.zeros(self._ring.shape[1], dtype=np.float64)
         return np.asarray(self._ring.sum(axis=0) / self._filled, dtype=np.float64)
+
+
+class StreamWindow:
+    """What every flow delivers over the last ``window_slots`` slots, in the flow's own unit.
+
+    Two :class:`SlidingRate` windows of the same length count the frames delivered at each
+    destination and the frames offered at each source (a stream's frames, or for a backlogged
+    source the packets that left it). :meth:`rate` is what a flow's ``a_min`` is compared with:
+    for a stream the **share of it that arrives**, delivered over offered frames in the window
+    (0 while nothing was offered; above 1 for a while when a source queue drains after an
+    outage); for a backlogged source the delivered **packets per slot**, exactly the
+    :class:`SlidingRate` it always was.
+    """
+
+    def __init__(self, window_slots: int, loads: Sequence[float | None], packet_rate: float) -> None:
+        """Create an empty window.
+
+        Args:
+            window_slots: length of the window in slots (>= 1).
+            loads: (K,) packets per slot of every stream, None for a backlogged source.
+            packet_rate: slots per second (for the frames-per-second figures).
+
+        Raises:
+            ValueError: on a non-positive window, no flow or a non-positive packet rate.
+        """
+        if packet_rate <= 0.0:
+            raise ValueError(f"need packet_rate > 0, got {packet_rate}")
+        self._delivered = SlidingRate(window_slots, len(loads))
+        self._offered = SlidingRate(window_slots, len(loads))
+        self._stream = np.array([x is not None for x in loads], dtype=np.bool_)
+        self.packet_rate = float(packet_rate)
+
+    @property
+    def streams(self) -> BoolArray:
+        """(K,) which flows are streams (their rate is a share), the others backlogged."""
+        return self._stream.copy()
+
+    def push(self, delivered: IntArray, offered: IntArray, slots: int) -> None:
+        """Add what the last ``slots`` slots delivered and offered, (K,) each."""
+        self._delivered.push(delivered, slots)
+        self._offered.push(offered, slots)
+
+    def rate(self) -> FloatArray:
+        """(K,) the share of each stream that arrived, or a backlogged flow's packets per slot."""
+        delivered, offered = self._delivered.rate(), self._offered.rate()
+        share = np.divide(delivered, offered, out=np.zeros_like(delivered), where=offered > 0.0)
+        return np.where(self._stream, share, delivered)
+
+    def delivered_fps(self) -> FloatArray:
+        """(K,) frames per second delivered at each destination over the window."""
+        return self._delivered.rate() * self.packet_rate
+
+    def offered_fps(self) -> FloatArray:
+        """(K,) frames per second offered at each source over the window."""
+        return self._offered.rate() * self.packet_rate

@@ -24,10 +24,10 @@ from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
 from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
-from commsnav.core.mission.team import flow_labels, routing_spec
+from commsnav.core.mission.team import flow_labels, flow_loads, routing_spec
 from commsnav.core.sim.bodies import Localisation, make_bodies
 from commsnav.core.sim.events import EventState, resolve_events, update_events
-from commsnav.core.sim.network import SlidingRate, slots_between
+from commsnav.core.sim.network import StreamWindow, slots_between
 from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.transport import build_network
 from commsnav.core.sim.truth import TrueWorld
@@ -85,8 +85,12 @@ class Tick:
         speed: (N,) commanded speed after the world's limits (0 while stalled or failed), m/s.
         stalled: (N,) robots whose motors are stalled by an event.
         failed: (N,) robots that failed for good (no motion, no radio).
-        rates: (K,) delivered rate at each flow's destination over the sliding window,
-            normalised like a_min.
+        rates: (K,) each flow's rate over the sliding window, in the unit of its a_min: a
+            stream's delivered share (delivered over offered frames), a backlogged flow's
+            delivered packets per slot.
+        delivered_fps: (K,) frames per second delivered at each destination over the window.
+        offered_fps: (K,) frames per second offered at each source over the window (a
+            backlogged source: the packets that left it).
         margins: (N, K) the margin a_i^k each robot believes (eq. 1).
         alpha: (N, N, K) routing shares the radios use until the next round.
         notices: texts of the events that fired since the previous tick.
@@ -106,6 +110,8 @@ class Tick:
     notices: tuple[str, ...]
     collisions: int
     medium: MediumCounters
+    delivered_fps: FloatArray | None = None
+    offered_fps: FloatArray | None = None
 
 
 Simulation = Generator[Tick, None, RunOutcome]
@@ -166,7 +172,10 @@ def simulate(
     truth = TrueWorld.create(mission, rng) if world is None else world
     medium, transport = build_network(mission, truth, rng)
     bodies = make_bodies(sim.kinematics, mission.starts, max_speed)
-    window = SlidingRate(max(1, int(round(sim.window * sim.packet_rate))), k)
+    loads = tuple(None if x is None else x / sim.packet_rate for x in flow_loads(mission))
+    ledger = medium.ledger
+    ledger.set_sources(loads, rng)
+    window = StreamWindow(max(1, int(round(sim.window * sim.packet_rate))), loads, sim.packet_rate)
     events = resolve_events(mission)
     event_state = EventState.initial(len(events))
     task = resolve_task(mission)
@@ -219,6 +228,8 @@ def simulate(
                 notices=tuple(notices),
                 collisions=collisions,
                 medium=medium.counters(),
+                delivered_fps=window.delivered_fps(),
+                offered_fps=window.offered_fps(),
             )
             notices = []
         if step == steps or (progress.done and t >= progress.done_at + linger):
@@ -234,8 +245,9 @@ def simulate(
             links = truth.links(x, rng)
             medium.set_links(links)
         slots = slots_between(t, t + dt, sim.packet_rate)
+        before = ledger.generated
         delivered = medium.advance(out.alpha, ~failed, slots, t)
-        window.push(delivered, slots)
+        window.push(delivered, ledger.generated - before, slots)
 
     t_arr = np.asarray(times)
     r_arr = np.asarray(rates).reshape(len(times), k)

@@ -34,7 +34,7 @@ from commsnav.core.control.messages import ControlBody, Outgoing
 from commsnav.core.control.received import ReceivedMessage
 from commsnav.core.mission import Mission
 from commsnav.core.sim.medium import SharedMedium
-from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, PacketNetwork
+from commsnav.core.sim.network import DEFAULT_QUEUE_CAP, FlowLedger, PacketNetwork
 from commsnav.core.sim.radio import MediumConfig, MediumCounters
 from commsnav.core.sim.truth import LinkState, TrueWorld
 
@@ -58,6 +58,11 @@ class Medium(Protocol):
 
     def record(self) -> dict[str, Any]:
         """The network's constants for run.json."""
+        ...
+
+    @property
+    def ledger(self) -> FlowLedger:
+        """The flows' sources and counts (:class:`~.network.FlowLedger`)."""
         ...
 
 
@@ -89,6 +94,11 @@ class IdealMedium:
         if self._p is None:
             raise ValueError("set_links must be called before the network carries anything")
         return self.network.advance(alpha, self._p, alive, slots)
+
+    @property
+    def ledger(self) -> FlowLedger:
+        """The packet network's flows, sources and counts."""
+        return self.network
 
     def counters(self) -> MediumCounters:
         """The ideal network counts nothing per robot."""
