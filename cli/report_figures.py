@@ -76,10 +76,11 @@ def a_min_line(ax: Axes, a_min: float, colour: str = "black", style: str = "--")
     ax.axhline(a_min, color=colour, ls=style, lw=1.3, label=f"a_min = {a_min:g}")
 
 
-def rate_axes(ax: Axes, xlabel: str) -> None:
-    """Axis labels and limits of a delivered-rate plot."""
+def rate_axes(ax: Axes, xlabel: str, trial: TrialLog | None = None) -> None:
+    """Axis labels and limits of a delivered-rate plot, in the unit of the trial's first flow."""
+    unit = trial.rate_units[0] if trial is not None and trial.rate_units else metrics.RATE_UNIT_SLOT
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("delivered rate (fraction of slots)")
+    ax.set_ylabel(f"delivered rate ({unit})")
     ax.set_ylim(-0.02, 1.05)
     ax.grid(alpha=0.3)
 
@@ -108,7 +109,7 @@ def rate_vs_distance(run: RunSet, path: Path) -> FigureFile:
         band(ax, prof, system_colour(system), label)
     first = run.trials[0]
     a_min_line(ax, float(first.a_min[0]))
-    rate_axes(ax, f"distance travelled by {first.meta['task_robot']} (m)")
+    rate_axes(ax, f"distance travelled by {first.meta['task_robot']} (m)", first)
     if limit is not None:
         ax.set_xlim(0.0, limit)
     ax.set_title(f"{run.label}: delivered rate of {first.labels[0].replace('_', ' → ')} "
@@ -160,7 +161,7 @@ def _event_panel(ax: Axes, pair: EventPair) -> None:
         for start, end in event_intervals(trial):
             ax.axvspan(start, end, color=WITH_EVENT, alpha=shade, lw=0)
     a_min_line(ax, float(pair.with_event[0].a_min[0]))
-    rate_axes(ax, "")
+    rate_axes(ax, "", pair.with_event[0])
     handles, labels = ax.get_legend_handles_labels()
     handles.append(Patch(color=WITH_EVENT, alpha=0.3, label="event active"))
     ax.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.9)

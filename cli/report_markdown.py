@@ -41,16 +41,22 @@ def table(header: list[str], rows: list[list[str]]) -> str:
 def summary_table(summary: dict[str, dict[str, Any]]) -> str:
     """The per-system summary (from :func:`commsnav.cli.summary.summarise`) as markdown."""
     header = ["system", "goal reached", "time to goal (s)", "mean rate", "min rate", "worst min rate",
-              "time below a_min (s)", "fraction above a_min", "collisions", "a_min"]
+              "time below a_min (s)", "fraction above a_min", "delivered (frames/s)", "collisions", "a_min"]
     rows = []
     for system, row in summary.items():
         rows.append([
             system, f"{row['goal_reached']}/{row['trials']}", fmt_pair(row["time_to_goal"], 1),
             fmt_pair(row["mean_rate"]), fmt_pair(row["min_rate"]), fmt(row["worst_rate"]),
-            fmt_pair(row["time_below"], 1), fmt_pair(row["fraction_above"]), str(row["collisions"]),
+            fmt_pair(row["time_below"], 1), fmt_pair(row["fraction_above"]),
+            fmt_pair(row.get("delivered_fps", (None, None)), 1), str(row["collisions"]),
             ", ".join(f"{a:g}" for a in row["a_min"]),
         ])
     text = table(header, rows)
+    from commsnav.cli.summary import units_lines
+
+    lines = units_lines(summary)
+    if lines:
+        text += "\n\n" + "\n".join(f"- {line}" for line in lines)
     for system, row in summary.items():
         for label, where in row.get("below_near", {}).items():
             from commsnav.core.patrol_metrics import below_summary

@@ -94,7 +94,7 @@ def patrol_rate_vs_distance(run: RunSet, path: Path) -> FigureFile:
         ax.axvline(d, color="black", ls="--", lw=0.8, alpha=0.7)
         ax.annotate(name, (d, 1.0), xytext=(3, 0), textcoords="offset points", fontsize=9, fontweight="bold")
     rate_axes(ax, f"distance travelled since the visit of {run.mission.spec.task.patrol.sequence[0]} "
-                  f"in each lap (m)" if run.mission.spec.task.patrol else "distance (m)")
+                  f"in each lap (m)" if run.mission.spec.task.patrol else "distance (m)", run.trials[0])
     ax.set_title(f"{run.label}: delivered rate along a patrol lap ({'; '.join(laps_text)})", fontsize=10)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
     save(fig, path)

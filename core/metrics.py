@@ -4,6 +4,11 @@ The simulator's end-of-run summary and ``commsnav report`` both call these funct
 same columns of the CSV (time, robot, position, delivered rate per flow), so the two can never
 disagree. The delivered rate's first ``window`` seconds are a warm-up (the sliding window is
 still filling) and are excluded from the rate statistics.
+
+A flow's rate is in the unit of its ``a_min`` (:func:`rate_unit`): for a stream of a stated
+load the share of it that arrives (delivered over offered frames in the window,
+``RATE_UNIT_SHARE``), for a backlogged (``saturate``) source the delivered frames per slot
+(``RATE_UNIT_SLOT``, the paper's normalised rate, 1.0 a perfect link used all the time).
 """
 
 from __future__ import annotations
@@ -17,6 +22,14 @@ import numpy.typing as npt
 from commsnav.core.arrays import FloatArray
 
 RATE_TOLERANCE = 1e-5  # the log keeps 5 decimals: a rate this close to a_min meets it
+RATE_UNIT_SHARE = "share of the stream"  # delivered over offered frames
+RATE_UNIT_SLOT = "frames per slot"  # delivered frames per slot of a backlogged source
+RATE_UNITS = (RATE_UNIT_SHARE, RATE_UNIT_SLOT)
+
+
+def rate_unit(load_fps: float | str | None) -> str:
+    """The unit of a flow's rate: a share for a stream of a stated load, else frames per slot."""
+    return RATE_UNIT_SLOT if load_fps is None or isinstance(load_fps, str) else RATE_UNIT_SHARE
 
 
 def flow_label(source: str, destination: str) -> str:
@@ -35,6 +48,9 @@ class FlowStatistics:
         min_rate: minimum delivered rate after warm-up.
         time_below: seconds with the delivered rate below a_min, after warm-up.
         fraction_above: share of the post-warm-up time at or above a_min.
+        rate_unit: the unit of the rates and of a_min (``RATE_UNITS``).
+        mean_delivered_fps: time-average frames per second delivered at the destination after
+            warm-up (NaN when the log has no such column).
     """
 
     flow: str
@@ -43,27 +59,42 @@ class FlowStatistics:
     min_rate: float
     time_below: float
     fraction_above: float
+    rate_unit: str = RATE_UNIT_SLOT
+    mean_delivered_fps: float = float("nan")
 
 
 def flow_statistics(
-    t: FloatArray, rate: FloatArray, a_min: float, warmup: float, flow: str
+    t: FloatArray, rate: FloatArray, a_min: float, warmup: float, flow: str,
+    unit: str = RATE_UNIT_SLOT, delivered_fps: FloatArray | None = None,
 ) -> FlowStatistics:
     """Statistics of one flow's delivered-rate samples ``rate`` taken at times ``t``.
 
     Each sample stands for the interval up to the next sample (a left Riemann sum), so the
     result does not depend on how often the log was written, only on what it contains.
+
+    Args:
+        t: (M,) sample times, s.
+        rate: (M,) the flow's rate at each sample, in ``unit``.
+        a_min: the required rate, in ``unit``.
+        warmup: samples before this time are left out, s.
+        flow: the flow's label.
+        unit: the unit of ``rate`` and ``a_min`` (``RATE_UNITS``).
+        delivered_fps: (M,) frames per second delivered at each sample, if logged.
     """
     t = np.asarray(t, dtype=np.float64)
     rate = np.asarray(rate, dtype=np.float64)
     keep = t >= warmup
     t, rate = t[keep], rate[keep]
+    nan = float("nan")
     if len(t) < 2:
-        nan = float("nan")
-        return FlowStatistics(flow, a_min, nan, nan, 0.0, nan)
+        return FlowStatistics(flow, a_min, nan, nan, 0.0, nan, unit)
     dt = np.diff(t)
     r = rate[:-1]
     span = float(dt.sum())
     below = float(dt[r < a_min - RATE_TOLERANCE].sum())
+    fps = nan
+    if delivered_fps is not None:
+        fps = float((np.asarray(delivered_fps, dtype=np.float64)[keep][:-1] * dt).sum() / span)
     return FlowStatistics(
         flow=flow,
         a_min=a_min,
@@ -71,7 +102,34 @@ def flow_statistics(
         min_rate=float(rate.min()),
         time_below=below,
         fraction_above=1.0 - below / span,
+        rate_unit=unit,
+        mean_delivered_fps=fps,
     )
+
+
+@dataclass(frozen=True)
+class FlowFrames:
+    """What became of one flow's frames over a run (the medium's ledger at its end).
+
+    Attributes:
+        flow: the flow label.
+        load_fps: frames per second the source offered, or ``saturate``.
+        generated: frames a stream's source offered, or packets that left a backlogged source.
+        delivered: frames delivered at the destination.
+        queued: frames still queued (at the relays and the stream's source).
+        dropped: frames dropped (full queues, retries exhausted, routed back to the source).
+        source_dropped: of ``dropped``, the frames a full source queue refused.
+        lost: frames lost in the queue of a robot that failed.
+    """
+
+    flow: str
+    load_fps: float | str
+    generated: int
+    delivered: int
+    queued: int
+    dropped: int
+    source_dropped: int
+    lost: int
 
 
 def path_length(xy: FloatArray) -> float:
@@ -98,6 +156,7 @@ class RunOutcome:
         collisions: contacts that began during the run.
         sensing_distance: distance travelled by the first task robot, m.
         flows: per-flow delivered-rate statistics.
+        frames: per flow, what became of its frames (empty when not counted).
     """
 
     task_done: bool
@@ -106,11 +165,13 @@ class RunOutcome:
     collisions: int
     sensing_distance: float
     flows: tuple[FlowStatistics, ...]
+    frames: tuple[FlowFrames, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
         out = asdict(self)
         out["flows"] = [asdict(f) for f in self.flows]
+        out["frames"] = [asdict(f) for f in self.frames]
         return out
 
     @property

@@ -126,7 +126,11 @@ def recomputed_outcome(trial: TrialLog, mission: Mission | None = None) -> dict[
     if not stored:
         return None
     flows = [
-        asdict(metrics.flow_statistics(trial.t, trial.rates[:, k], float(trial.a_min[k]), trial.window, lab))
+        asdict(metrics.flow_statistics(
+            trial.t, trial.rates[:, k], float(trial.a_min[k]), trial.window, lab, _unit(trial, k),
+            None if trial.delivered_fps is None or np.isnan(trial.delivered_fps[:, k]).all()
+            else trial.delivered_fps[:, k],
+        ))
         for k, lab in enumerate(trial.labels)
     ]
     out = {
@@ -138,6 +142,11 @@ def recomputed_outcome(trial: TrialLog, mission: Mission | None = None) -> dict[
     if "below_near" in stored and mission is not None and mission.spec.task.patrol is not None:
         out["below_near"] = below_near(trial, mission)
     return out
+
+
+def _unit(trial: TrialLog, k: int) -> str:
+    """The unit of flow k's rate in a trial (frames per slot for a log without units)."""
+    return trial.rate_units[k] if k < len(trial.rate_units) else metrics.RATE_UNIT_SLOT
 
 
 def below_near(trial: TrialLog, mission: Mission) -> dict[str, dict[str, float]]:

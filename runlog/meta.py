@@ -7,7 +7,7 @@ are (``extra="allow"``). ``NaN`` statistics are written as ``null``.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -37,6 +37,7 @@ class MetaFlow(_Open):
 
     label: Annotated[str, Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_-]+$")]
     a_min: Annotated[float, Field(gt=0.0, le=1.0)]
+    rate_unit: Literal["share of the stream", "frames per slot"] = "frames per slot"
 
 
 class MetaFlowStatistics(_Open):

@@ -19,6 +19,7 @@ import numpy as np
 from commsnav.core import safeio
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.errors import DataError
+from commsnav.core.metrics import RATE_UNIT_SLOT
 from commsnav.runlog.files import read_json
 from commsnav.runlog.meta import check_meta
 from commsnav.runlog.writer import BASE_COLUMNS, ROUTE_COLUMNS
@@ -32,7 +33,9 @@ RANGES = {
     "t": (0.0, 1.0e7), "x": (-COORDINATE_LIMIT, COORDINATE_LIMIT), "y": (-COORDINATE_LIMIT, COORDINATE_LIMIT),
     "waypoint": (0.0, 1.0e7), "speed": (0.0, 1.0e3), "stalled": (0.0, 1.0), "failed": (0.0, 1.0),
     "rate": (0.0, 1.0e3),
+    "fps": (0.0, 1.0e6),
 }
+FPS_PREFIXES = ("delivered_fps", "offered_fps")  # optional per-flow columns, frames per second
 
 
 @dataclass(frozen=True)
@@ -79,8 +82,13 @@ class TrialLog:
         speed: (T, N) commanded speeds, m/s.
         stalled: (T, N) motor stall active.
         failed: (T, N) robot failed.
-        rates: (T, K) delivered rate of each flow.
+        rates: (T, K) delivered rate of each flow, in its ``rate_units``.
         margins: (T, N, K) believed margins.
+        rate_units: (K,) unit of each flow's rate and a_min (run.json's ``rate_unit``; frames
+            per slot for a log written before flows had a load).
+        delivered_fps: (T, K) frames per second delivered over the window (NaN where the log
+            has no ``delivered_fps_SRC_DST`` column).
+        offered_fps: (T, K) frames per second offered over the window (NaN likewise).
     """
 
     directory: Path
@@ -97,6 +105,9 @@ class TrialLog:
     failed: BoolArray
     rates: FloatArray
     margins: FloatArray
+    rate_units: tuple[str, ...] = ()
+    delivered_fps: FloatArray | None = None
+    offered_fps: FloatArray | None = None
     _routes: list[Routes] = field(default_factory=list, repr=False, compare=False)
 
     @property
@@ -176,6 +187,7 @@ def read_trial(directory: Path) -> TrialLog:
     roles = tuple(str(r.get("role", "support")) for r in meta["robots"])
     labels = tuple(str(f["label"]) for f in meta["flows"])
     a_min = np.array([float(f["a_min"]) for f in meta["flows"]])
+    units = tuple(str(f.get("rate_unit", RATE_UNIT_SLOT)) for f in meta["flows"])
     cols = _read_log(directory / "log.csv", ids, labels)
     n, k = len(ids), len(labels)
     ticks = len(cols["t"]) // n
@@ -193,7 +205,21 @@ def read_trial(directory: Path) -> TrialLog:
         failed=grid("failed") > 0.5,
         rates=np.stack([grid(f"rate_{lab}")[:, 0] for lab in labels], axis=1).reshape(ticks, k),
         margins=np.stack([grid(f"margin_{lab}") for lab in labels], axis=2).reshape(ticks, n, k),
+        rate_units=units,
+        delivered_fps=_per_flow(cols, "delivered_fps", labels, ticks, n),
+        offered_fps=_per_flow(cols, "offered_fps", labels, ticks, n),
     )
+
+
+def _per_flow(cols: dict[str, FloatArray], prefix: str, labels: tuple[str, ...], ticks: int,
+              n: int) -> FloatArray:
+    """(T, K) an optional per-flow column (NaN for a flow whose column the log lacks)."""
+    out = np.full((ticks, len(labels)), np.nan)
+    for k, lab in enumerate(labels):
+        name = f"{prefix}_{lab}"
+        if name in cols:
+            out[:, k] = cols[name].reshape(ticks, n)[:, 0]
+    return out
 
 
 def _lines(path: Path, what: str) -> list[str]:
@@ -257,6 +283,7 @@ def _read_log(path: Path, ids: tuple[str, ...], labels: tuple[str, ...]) -> dict
             path, len(rows) + 1,
             f"the last round has {len(rows) % n} of {n} robots' rows: the file was cut short (truncated)",
         )
+    flow_cols += [c for c in (f"{p}_{lab}" for lab in labels for p in FPS_PREFIXES) if c in header]
     cols = {name: _numbers(path, header, rows, name) for name in list(NUMERIC) + flow_cols}
     t = cols["t"].reshape(-1, n)
     bad = np.flatnonzero(np.any(t != t[:, :1], axis=1))
@@ -271,6 +298,8 @@ def _read_log(path: Path, ids: tuple[str, ...], labels: tuple[str, ...]) -> dict
         lo, hi = RANGES.get(name, (-math.inf, math.inf))
         if name.startswith("rate_"):
             lo, hi = RANGES["rate"]
+        elif name.startswith(FPS_PREFIXES):
+            lo, hi = RANGES["fps"]
         bad = np.flatnonzero(~(np.isfinite(cols[name]) & (cols[name] >= lo) & (cols[name] <= hi)))
         if len(bad):
             i = int(bad[0])

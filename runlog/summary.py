@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from commsnav.core.metrics import RATE_UNIT_SLOT
+
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
     vals = [v for v in values if v is not None and math.isfinite(v)]
@@ -39,10 +41,28 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "collisions": sum(int(o["collisions"]) for o in done),
             "a_min": sorted({f["a_min"] for f in flows}),
             "control_share": _mean_sd([s for s in (_control_share(r) for r in runs) if s is not None]),
+            "delivered_fps": _mean_sd([f.get("mean_delivered_fps") for f in flows]),
+            "rate_units": _rate_units(runs),
         }
         if any("below_near" in o for o in done):
             table[system]["below_near"] = _below_near(done)
     return table
+
+
+def _rate_units(runs: list[dict[str, Any]]) -> dict[str, str]:
+    """Per flow label, the unit of its rate and a_min, and the load its source offered.
+
+    E.g. ``{"sensing_ap": "share of the stream (15 frames/s offered)"}``; a run.json written
+    before flows had a load says nothing, and its rates are frames per slot.
+    """
+    out: dict[str, str] = {}
+    for meta in runs:
+        for flow in meta.get("flows", []):
+            unit = str(flow.get("rate_unit", RATE_UNIT_SLOT))
+            load = flow.get("load_fps", "saturate")
+            offered = "backlogged source" if isinstance(load, str) else f"{float(load):g} frames/s offered"
+            out.setdefault(str(flow.get("label", "?")), f"{unit} ({offered})")
+    return out
 
 
 def _control_share(meta: dict[str, Any]) -> float | None:

@@ -13,10 +13,11 @@ import numpy as np
 
 from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, PlanningError
+from commsnav.core.metrics import rate_unit
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.task import TaskSpecResolved, resolve_task
-from commsnav.core.mission.team import flow_labels
+from commsnav.core.mission.team import flow_labels, flow_payloads
 from commsnav.core.patrol_metrics import time_below_near
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.radio import MediumCounters
@@ -26,6 +27,12 @@ from commsnav.core.sim.truth import TrueWorld
 from commsnav.runlog.writer import ROUTE_THRESHOLD, RunLog
 
 MEDIUM_COLUMNS = MediumCounters.NAMES  # cumulative per robot, after the flows' columns
+FPS_COLUMNS = ("delivered_fps", "offered_fps")  # per flow, frames per second over the window
+
+
+def extra_columns(labels: Sequence[str]) -> tuple[str, ...]:
+    """The simulator's columns after the flows' rate and margin: frames per second, medium counters."""
+    return tuple(f"{p}_{lab}" for lab in labels for p in FPS_COLUMNS) + MEDIUM_COLUMNS
 
 ROWS_PER_WRITE = 10  # ticks buffered between appends (1 s of simulated time at 10 Hz)
 
@@ -51,8 +58,16 @@ def trial_seed(seed: int, trial: int) -> np.random.Generator:
 def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[list[Any]]:
     """One CSV row per robot for a tick (columns of :func:`commsnav.runlog.writer.columns`).
 
-    The medium's counters (``MEDIUM_COLUMNS``) follow the flows' columns.
+    The flows' frames per second (``FPS_COLUMNS``, same on every robot's row) and the medium's
+    counters (``MEDIUM_COLUMNS``) follow the flows' columns.
     """
+    k = tick.rates.shape[0]
+    nan = np.full(k, np.nan)
+    delivered = nan if tick.delivered_fps is None else tick.delivered_fps
+    offered = nan if tick.offered_fps is None else tick.offered_fps
+    fps: list[Any] = []
+    for f in range(k):
+        fps += [round(float(delivered[f]), 3), round(float(offered[f]), 3)]
     rows = []
     for i, rid in enumerate(ids):
         row: list[Any] = [
@@ -62,6 +77,7 @@ def tick_rows(tick: Tick, ids: tuple[str, ...], roles: tuple[str, ...]) -> list[
         ]
         for k in range(tick.rates.shape[0]):
             row += [round(float(tick.rates[k]), 5), round(float(tick.margins[i, k]), 5)]
+        row += fps
         row += [int(getattr(tick.medium, name)[i]) for name in MEDIUM_COLUMNS]
         rows.append(row)
     return rows
@@ -101,7 +117,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     mission = load_mission(job.mission)
     plan = Plan.model_validate_json(job.plan_json)
     meta = trial_meta(mission, plan, job.system, job.trial, job.seed)
-    log = RunLog(Path(job.directory), flow_labels(mission), meta, extra_columns=MEDIUM_COLUMNS)
+    labels = flow_labels(mission)
+    log = RunLog(Path(job.directory), labels, meta, extra_columns=extra_columns(labels))
     return execute_trial(mission, plan, job.system, job.trial, job.seed, job.duration, log)
 
 
@@ -114,8 +131,9 @@ def trial_meta(mission: Mission, plan: Plan, system: SystemName, trial: int, see
         "system": system,
         "trial": trial, "seed": seed, "plan_digest": plan.mission.digest,
         "flows": [
-            {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min}
-            for lab, f in zip(labels, mission.spec.flows, strict=True)
+            {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min,
+             "load_fps": f.load_fps, "payload_bytes": size, "rate_unit": rate_unit(f.load_fps)}
+            for lab, f, size in zip(labels, mission.spec.flows, flow_payloads(mission), strict=True)
         ],
         "robots": [{"id": r.id, "role": r.role} for r in mission.spec.robots],
         "task_robot": mission.ids[resolve_task(mission).robots[0]],

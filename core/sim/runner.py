@@ -21,13 +21,20 @@ import numpy as np
 from commsnav.core.arrays import BoolArray, FloatArray, IntArray
 from commsnav.core.control.messages import Outgoing
 from commsnav.core.control.received import ReceivedMessage
-from commsnav.core.metrics import FlowStatistics, RunOutcome, flow_statistics, path_length
+from commsnav.core.metrics import (
+    FlowFrames,
+    FlowStatistics,
+    RunOutcome,
+    flow_statistics,
+    path_length,
+    rate_unit,
+)
 from commsnav.core.mission import Mission
 from commsnav.core.mission.task import resolve_task, start_progress, update_progress
-from commsnav.core.mission.team import flow_labels, flow_loads, routing_spec
+from commsnav.core.mission.team import flow_labels, flow_loads, flow_payloads, routing_spec
 from commsnav.core.sim.bodies import Localisation, make_bodies
 from commsnav.core.sim.events import EventState, resolve_events, update_events
-from commsnav.core.sim.network import StreamWindow, slots_between
+from commsnav.core.sim.network import FlowLedger, StreamWindow, slots_between
 from commsnav.core.sim.radio import MediumCounters
 from commsnav.core.sim.transport import build_network
 from commsnav.core.sim.truth import TrueWorld
@@ -174,7 +181,7 @@ def simulate(
     bodies = make_bodies(sim.kinematics, mission.starts, max_speed)
     loads = tuple(None if x is None else x / sim.packet_rate for x in flow_loads(mission))
     ledger = medium.ledger
-    ledger.set_sources(loads, rng)
+    ledger.set_sources(loads, rng, flow_payloads(mission))
     window = StreamWindow(max(1, int(round(sim.window * sim.packet_rate))), loads, sim.packet_rate)
     events = resolve_events(mission)
     event_state = EventState.initial(len(events))
@@ -194,6 +201,7 @@ def simulate(
     out: TeamOutput | None = None
     times: list[float] = []
     rates: list[FloatArray] = []
+    fps: list[FloatArray] = []
     task_track: list[FloatArray] = []
     notices: list[str] = []
     steps = int(np.ceil(duration / dt - 1e-9))
@@ -214,6 +222,7 @@ def simulate(
             rate_now = window.rate()
             times.append(t)
             rates.append(rate_now)
+            fps.append(window.delivered_fps())
             task_track.append(x[task.robots[0]].copy())
             yield Tick(
                 t=t,
@@ -228,7 +237,7 @@ def simulate(
                 notices=tuple(notices),
                 collisions=collisions,
                 medium=medium.counters(),
-                delivered_fps=window.delivered_fps(),
+                delivered_fps=fps[-1],
                 offered_fps=window.offered_fps(),
             )
             notices = []
@@ -251,8 +260,11 @@ def simulate(
 
     t_arr = np.asarray(times)
     r_arr = np.asarray(rates).reshape(len(times), k)
+    f_arr = np.asarray(fps).reshape(len(times), k)
+    units = [rate_unit(f.load_fps) for f in mission.spec.flows]
     stats: tuple[FlowStatistics, ...] = tuple(
-        flow_statistics(t_arr, r_arr[:, i], spec.flows[i].a_min, sim.window, labels[i]) for i in range(k)
+        flow_statistics(t_arr, r_arr[:, i], spec.flows[i].a_min, sim.window, labels[i], units[i], f_arr[:, i])
+        for i in range(k)
     )
     return RunOutcome(
         task_done=progress.done,
@@ -261,4 +273,19 @@ def simulate(
         collisions=collisions,
         sensing_distance=path_length(np.asarray(task_track)),
         flows=stats,
+        frames=flow_frames(ledger, labels, tuple(f.load_fps for f in mission.spec.flows)),
+    )
+
+
+def flow_frames(
+    ledger: FlowLedger, labels: Sequence[str], loads: Sequence[float | str]
+) -> tuple[FlowFrames, ...]:
+    """What the ledger says became of every flow's frames (run.json's ``outcome.frames``)."""
+    queued, dropped = ledger.queues.sum(axis=0), ledger.dropped.sum(axis=0)
+    lost, generated = ledger.lost.sum(axis=0), ledger.generated
+    delivered, refused = ledger.delivered, ledger.source_dropped
+    return tuple(
+        FlowFrames(labels[f], loads[f], int(generated[f]), int(delivered[f]), int(queued[f]), int(dropped[f]),
+                   int(refused[f]), int(lost[f]))
+        for f in range(ledger.k)
     )

@@ -24,7 +24,7 @@ from commsnav.core.mission.team import flow_labels
 from commsnav.core.planner.plan import Plan
 from commsnav.core.sim.systems import SystemName
 from commsnav.runlog.files import to_jsonable
-from commsnav.runlog.trials import MEDIUM_COLUMNS, execute_trial, trial_meta
+from commsnav.runlog.trials import execute_trial, extra_columns, trial_meta
 from commsnav.runlog.writer import ROUTE_COLUMNS, columns, csv_text, versions
 
 PlanStatus = Literal["planned", "infeasible", "no_plan", "invalid", "error"]
@@ -153,7 +153,7 @@ def run_trial_task(task: TrialTask) -> TrialResult:
     status: TrialStatus = "finished" if log.meta["status"] == "finished" else "interrupted"
     return TrialResult(
         task.point, task.system, task.trial, status, to_jsonable(log.meta),
-        pack_csv(columns(labels, MEDIUM_COLUMNS), log.rows), pack_csv(list(ROUTE_COLUMNS), log.routes),
+        pack_csv(columns(labels, extra_columns(labels)), log.rows), pack_csv(list(ROUTE_COLUMNS), log.routes),
     )
 
 

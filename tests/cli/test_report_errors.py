@@ -79,7 +79,7 @@ def test_row_with_missing_fields(run_cli, broken):
     lines = log.read_text().splitlines(keepends=True)
     lines[9] = ",".join(lines[9].split(",")[:5]) + "\n"
     log.write_text("".join(lines))
-    _fails(run_cli, broken, expect="log.csv:10: expected 16 fields, found 5")
+    _fails(run_cli, broken, expect="log.csv:10: expected 18 fields, found 5")
 
 
 def test_run_json_not_json(run_cli, broken):

@@ -165,8 +165,10 @@ def test_run_outcome_aggregates_over_flows():
     out = RunOutcome(True, 12.5, 30.0, 1, 8.0, flows)
     assert out.min_rate == 0.2 and out.time_below == 3.5
     d = out.to_dict()
+    fps = d["flows"][1].pop("mean_delivered_fps")
     assert d["flows"][1] == {"flow": "b", "a_min": 0.4, "mean_rate": 0.5, "min_rate": 0.2, "time_below": 1.5,
-                             "fraction_above": 0.9}
+                             "fraction_above": 0.9, "rate_unit": "frames per slot"}
+    assert math.isnan(fps) and d["frames"] == []
     assert d["collisions"] == 1 and d["time_to_goal"] == 12.5
     empty = RunOutcome(False, float("nan"), 1.0, 0, 0.0, ())
     assert math.isnan(empty.min_rate) and empty.time_below == 0.0
