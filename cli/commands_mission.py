@@ -112,10 +112,15 @@ def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
         )
     console.print(robots)
     flows = Table(title="flows", title_justify="left")
-    for col in ("source", "destination", "a_min", "confidence"):
+    for col in ("source", "destination", "a_min", "confidence", "load", "bytes/frame"):
         flows.add_column(col)
+    frame = spec.simulation.medium.max_payload
     for f in spec.flows:
-        flows.add_row(f.source, f.destination, f"{f.a_min:.2f}", f"{f.confidence:.2f}")
+        share = f.load_fps != "saturate"
+        load = f"{f.load_fps:g} frames/s" if share else "saturate"
+        unit = "share of the stream" if share else "frames per slot"
+        flows.add_row(f.source, f.destination, f"{f.a_min:.2f} ({unit})", f"{f.confidence:.2f}", load,
+                      str(frame if f.payload_bytes is None else f.payload_bytes))
     console.print(flows)
     links = Table(title="start formation: expected link rate (± std)", title_justify="left")
     links.add_column("")

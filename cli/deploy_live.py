@@ -71,6 +71,20 @@ def team_table(rows: list[dict[str, Any]], labels: list[str]) -> Table:
     return table
 
 
+def delivered_line(agent: Any) -> str:
+    """The base's measured delivered rates, in their unit: frames per slot, and frames per second.
+
+    On the robots every source is a backlogged test pattern (deploy/traffic.py), whatever load a
+    flow states, so the rate is what the routing carries per slot, not a share of a stream.
+    """
+    rates = agent.measured()
+    per_second = float(agent.mission.spec.simulation.packet_rate)
+    flows = [f"{lab} {rates[k]:.3f} ({rates[k] * per_second:.1f} frames/s)"
+             for k, lab in enumerate(agent.labels) if not math.isnan(rates[k])]
+    return (f"t = {agent.last_t:.1f} s   delivered rate at the base (measured, frames per slot of a "
+            f"backlogged source): {', '.join(flows) or '-'}")
+
+
 class LiveView:
     """Redraws the base station's view while the team runs (see the module docstring)."""
 
@@ -111,14 +125,7 @@ class LiveView:
             parts.append(Text("dispatching plans: " + (", ".join(self.base.waiting()) or "done, starting")))
         parts.append(team_table(self.base.rows(), self.labels))
         if self.agent is not None:
-            rates = self.agent.measured()
-            flows = [f"{lab} {rates[k]:.3f}" for k, lab in enumerate(self.labels) if not math.isnan(rates[k])]
-            parts.append(
-                Text(
-                    f"t = {self.agent.last_t:.1f} s   delivered rate at the base (measured, "
-                    f"packets per slot): {', '.join(flows) or '-'}"
-                )
-            )
+            parts.append(Text(delivered_line(self.agent)))
         parts.append(Text("q or Ctrl-C: stop every robot", style="bold"))
         return Group(*parts)
 

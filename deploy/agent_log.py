@@ -20,6 +20,7 @@ import numpy as np
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.control.received import ReceivedMessage
+from commsnav.core.metrics import RATE_UNIT_SLOT
 from commsnav.core.mission.task import resolve_task
 from commsnav.deploy.traffic import FLOW_COLUMNS
 from commsnav.runlog.safewrite import RowFile
@@ -138,7 +139,8 @@ class AgentLog:
             "seed": None,
             "plan_digest": a.plan.digest().hex(),
             "flows": [
-                {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min}
+                {"label": lab, "source": f.source, "destination": f.destination, "a_min": f.a_min,
+                 "load_fps": f.load_fps, "rate_unit": RATE_UNIT_SLOT, "offered": "backlogged test pattern"}
                 for lab, f in zip(a.labels, m.spec.flows, strict=True)
             ],
             "robots": [{"id": r.id, "role": r.role} for r in m.spec.robots],

@@ -7,6 +7,8 @@
 # issue 11, -46 dBm before). The building (n = 2.52, 6 dB per
 # wall), the receiver (-70 dBm) and the saturating variance (a d / (b + d))^2 stay; before the
 # shared medium the mission had L0 = -43 dBm.
+# Stream load: 15 frames/s of 100 bytes, by the rule of docs/reproduction.md (H.264 Level 1's
+# QCIF picture rate, one radio frame a picture); a_min is the share of it that must arrive.
 name: levine-corner
 description: Sensing robot drives around the corner while streaming to the access point.
 map: ../maps/levine-grw.yaml
@@ -17,7 +19,7 @@ robots:
   - {id: support3, role: support, start: [3.2, 0.5]}
   - {id: sensing, role: sensing, start: [3.2, 1.5]}
 flows:
-  - {source: sensing, destination: ap, a_min: 0.5, confidence: 0.8}
+  - {source: sensing, destination: ap, a_min: 0.5, confidence: 0.8, load_fps: 15, payload_bytes: 100}
 task:
   goals:
     - {robot: sensing, at: goal, tolerance: 0.5}

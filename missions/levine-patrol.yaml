@@ -6,6 +6,8 @@
 # -37 dBm (slack 0.119 there; from -52 to -38 dBm the patrol plans keep their weakest slack at
 # 0.050-0.068, the placement holding a station at the margin). 6 dB per wall and the saturating
 # variance as in levine-corner; before the shared medium the mission had L0 = -43 dBm.
+# Stream load: 15 frames/s of 100 bytes, by the rule of docs/reproduction.md (H.264 Level 1's
+# QCIF picture rate, one radio frame a picture); a_min is the share of it that must arrive.
 name: levine-patrol
 description: Leader patrols A-B-C-D-E-B-C for 20 laps, streaming to the access point.
 map: ../maps/levine-grw.yaml
@@ -16,7 +18,7 @@ robots:
   - {id: support3, role: support, start: [3.2, 0.5]}
   - {id: leader, role: sensing, start: [3.2, 1.5]}
 flows:
-  - {source: leader, destination: ap, a_min: 0.3, confidence: 0.8}
+  - {source: leader, destination: ap, a_min: 0.3, confidence: 0.8, load_fps: 15, payload_bytes: 100}
 task:
   patrol:
     robot: leader

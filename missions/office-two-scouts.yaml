@@ -4,6 +4,8 @@
 # support robots are shared between the flows: the planner joins the access point and both
 # goals by a tree of corridors and places relays along it (docs/missions.md).
 # Channel as in levine-corner (L0 = -43 dBm, 6 dB per wall, saturating variance).
+# Stream load: 15 frames/s of 100 bytes, by the rule of docs/reproduction.md (H.264 Level 1's
+# QCIF picture rate, one radio frame a picture); a_min is the share of it that must arrive.
 name: office-two-scouts
 description: Two scouts to the meeting room and the east end, streaming to the access point.
 map: ../maps/office-branches.yaml
@@ -15,8 +17,8 @@ robots:
   - {id: relay2, role: support, start: [3.2, 1.0]}
   - {id: relay3, role: support, start: [3.2, 2.2]}
 flows:
-  - {source: scout_room, destination: ap, a_min: 0.4, confidence: 0.8}
-  - {source: scout_east, destination: ap, a_min: 0.4, confidence: 0.8}
+  - {source: scout_room, destination: ap, a_min: 0.4, confidence: 0.8, load_fps: 15, payload_bytes: 100}
+  - {source: scout_east, destination: ap, a_min: 0.4, confidence: 0.8, load_fps: 15, payload_bytes: 100}
 task:
   goals:
     - {robot: scout_room, at: room, tolerance: 0.5}

@@ -54,6 +54,13 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
             )
         labels[label] = k
         frame = spec.simulation.medium.max_payload
+        window = spec.simulation.window
+        if flow.load_fps != "saturate" and flow.load_fps * window < 1.0:
+            raise MissionError(
+                path, f"flows[{k}].load_fps",
+                f"{flow.load_fps:g} frames/s offers no whole frame in the {window:g} s rate window: expected "
+                f"load_fps x simulation.window >= 1 (at least {1.0 / window:g} frames/s, or a longer window)",
+            )
         if flow.payload_bytes is not None and flow.payload_bytes > frame:
             raise MissionError(
                 path, f"flows[{k}].payload_bytes",

@@ -58,6 +58,39 @@ def test_numbers_are_finite_and_in_range(run_cli, tmp_path, section, key, value,
     _bad(run_cli, path, f"{section}.{key}", words)
 
 
+# a flow's stream: its load and frame size (docs/missions.md, "Flows are streams")
+FLOW_VALUES = [
+    ("load_fps", 0, "greater than 0"),
+    ("load_fps", -5.0, "greater than 0"),
+    ("load_fps", 1e4, "less than or equal to 1000"),
+    ("load_fps", float("nan"), "finite"),
+    ("load_fps", float("inf"), "finite"),
+    ("load_fps", "fast", "saturate"),
+    ("load_fps", True, "saturate"),
+    ("load_fps", 0.2, "load_fps x simulation.window >= 1"),  # less than a frame in the 2 s window
+    ("payload_bytes", 0, "greater than or equal to 1"),
+    ("payload_bytes", 256, "less than or equal to 255"),
+    ("payload_bytes", 120, "simulation.medium.max_payload = 100"),  # more than one radio frame
+    ("payload_bytes", 10.5, "integer"),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "words"), FLOW_VALUES)
+def test_a_flows_load_and_frame_size_are_checked(run_cli, tmp_path, key, value, words):
+    data = mission_data()
+    data["flows"][0][key] = value
+    _bad(run_cli, write_mission(tmp_path / "m.yaml", data), f"flows[0].{key}", words)
+
+
+@pytest.mark.parametrize("value", ["saturate", 0.5, 15, 1000])
+def test_a_flows_load_in_range_is_accepted(run_cli, tmp_path, value):
+    data = mission_data()
+    data["flows"][0]["load_fps"] = value
+    data["flows"][0]["payload_bytes"] = 100
+    res = run_cli("validate", write_mission(tmp_path / "m.yaml", data))
+    assert res.code == 0, res.err
+
+
 def test_steps_of_one_trial_are_bounded(run_cli, tmp_path):
     data = _with("simulation", "dt", 0.001)
     data["simulation"]["duration"] = 86400.0
@@ -229,6 +262,24 @@ def _numeric_fields():
                 for field, info in model.model_fields.items():
                     if info.annotation in (float, int):
                         yield model, field, info
+                    else:  # a number or something else (null, a keyword): the number's bounds
+                        yield from _numbers_in_union(model, field, info)
+
+
+def _numbers_in_union(model, field, info):
+    """A union field with a number among its members, with the number's bounds as metadata."""
+    import types
+    import typing
+
+    if typing.get_origin(info.annotation) not in (typing.Union, types.UnionType):
+        return
+    for member in typing.get_args(info.annotation):
+        annotated = typing.get_origin(member) is typing.Annotated
+        base = typing.get_args(member)[0] if annotated else member
+        if base in (float, int):
+            extra = [m for a in typing.get_args(member)[1:] for m in getattr(a, "metadata", [a])] if annotated else []
+            yield model, field, types.SimpleNamespace(metadata=list(info.metadata) + extra)
+            return
 
 
 def test_every_number_of_the_schema_is_bounded_and_documented():
