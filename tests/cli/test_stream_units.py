@@ -48,7 +48,8 @@ def test_the_logs_say_the_unit_of_every_rate(run_cli, tmp_path, load):
     assert unit in res.out  # the summary says it
     report = run_cli("report", out, "-o", tmp_path / "report")
     assert report.code == 0, report.err
-    assert f"rates of {lab} (mean, min, worst, a_min): {unit}" in (tmp_path / "report" / "report.md").read_text()
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert f"rates of {lab} (mean, min, worst, a_min): {unit}" in text
 
 
 def test_a_report_reads_a_log_written_before_rates_had_units(run_cli, tmp_path):

@@ -277,7 +277,8 @@ def _numbers_in_union(model, field, info):
         annotated = typing.get_origin(member) is typing.Annotated
         base = typing.get_args(member)[0] if annotated else member
         if base in (float, int):
-            extra = [m for a in typing.get_args(member)[1:] for m in getattr(a, "metadata", [a])] if annotated else []
+            args = typing.get_args(member)[1:] if annotated else ()
+            extra = [m for a in args for m in getattr(a, "metadata", [a])]
             yield model, field, types.SimpleNamespace(metadata=list(info.metadata) + extra)
             return
 
