@@ -23,11 +23,16 @@ POINT_COLUMNS = ("point", "design", "replicate", "seed")
 OUTCOME_COLUMNS = ("system", "trial", "status", "reason", "goal_reached", "time_to_goal", "duration",
                    "collisions", "sensing_distance", "wall_time")
 FLOW_COLUMNS = ("a_min", "mean_rate", "min_rate", "time_below", "fraction_above")
+# per flow, what the rates are in: the stream's load (or saturate), the unit, frames/s delivered
+UNIT_COLUMNS = ("load_fps", "rate_unit", "mean_delivered_fps")
 
 
 def flow_columns(labels: list[str]) -> list[str]:
-    """Per flow: ``a_min_LABEL``, ``mean_rate_LABEL``, ... (LABEL as in log.csv, e.g. sensing_ap)."""
-    return [f"{name}_{label}" for label in labels for name in FLOW_COLUMNS]
+    """Per flow: ``a_min_LABEL``, ``mean_rate_LABEL``, ... (LABEL as in log.csv, e.g. sensing_ap).
+
+    ``rate_unit_LABEL`` says what ``a_min``, ``mean_rate`` and ``min_rate`` are in (docs/run-format.md).
+    """
+    return [f"{name}_{label}" for label in labels for name in FLOW_COLUMNS + UNIT_COLUMNS]
 
 
 def trial_rows(sweep: Sweep, store: SweepStore, labels: list[str]) -> list[dict[str, Any]]:
@@ -66,12 +71,17 @@ def outcome_cells(meta: dict[str, Any], labels: list[str]) -> dict[str, Any]:
         "sensing_distance": out.get("sensing_distance"), "wall_time": meta.get("wall_time"),
     }
     flows = {f.get("flow"): f for f in out.get("flows", [])}
-    a_min = {f.get("label"): f.get("a_min") for f in meta.get("flows", [])}
+    declared = {f.get("label"): f for f in meta.get("flows", [])}
     for label in labels:
         stats = flows.get(label, {})
-        cells[f"a_min_{label}"] = a_min.get(label)
+        flow = declared.get(label, {})
+        cells[f"a_min_{label}"] = flow.get("a_min")
         for name in FLOW_COLUMNS[1:]:
             cells[f"{name}_{label}"] = stats.get(name)
+        cells[f"load_fps_{label}"] = flow.get("load_fps")
+        cells[f"rate_unit_{label}"] = flow.get("rate_unit")
+        fps = stats.get("mean_delivered_fps")
+        cells[f"mean_delivered_fps_{label}"] = fps if isinstance(fps, float) and math.isfinite(fps) else None
     return cells
 
 

@@ -69,3 +69,17 @@ def test_a_report_reads_a_log_written_before_rates_had_units(run_cli, tmp_path):
     report = run_cli("report", out, "-o", tmp_path / "report")
     assert report.code == 0, report.err
     assert "frames per slot" in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_the_live_deploy_line_says_its_rates_are_frames_per_slot_of_a_backlogged_source():
+    from types import SimpleNamespace
+
+    from commsnav.cli.deploy_live import delivered_line
+    from commsnav.core.mission.loader import load_mission
+
+    mission = load_mission(ROOT / "missions" / "lab-tee.yaml")
+    agent = SimpleNamespace(mission=mission, labels=["scout_ap"], last_t=12.3,
+                            measured=lambda: np.array([0.42]))
+    line = delivered_line(agent)
+    assert "frames per slot of a backlogged source" in line
+    assert "scout_ap 0.420 (21.0 frames/s)" in line  # 0.42 x 50 slots/s

@@ -106,6 +106,12 @@ def test_an_infeasible_point_is_recorded_and_the_table_reads_without_options(loc
     meta = json.loads((local / "point-001" / "centralized" / "trial-01" / "run.json").read_text())
     row = done[(done["point"] == 1) & (done["system"] == "centralized") & (done["trial"] == 1)].iloc[0]
     assert row["min_rate_scout_ap"] == pytest.approx(meta["outcome"]["flows"][0]["min_rate"])
+    # and say what the rates are in (lab-tee streams 15 frames/s: a share)
+    assert (done["rate_unit_scout_ap"] == meta["flows"][0]["rate_unit"] == "share of the stream").all()
+    assert (done["load_fps_scout_ap"] == 15).all()
+    assert done["mean_delivered_fps_scout_ap"].between(0, 16).all()
+    fps = meta["outcome"]["flows"][0]["mean_delivered_fps"]
+    assert row["mean_delivered_fps_scout_ap"] == pytest.approx(fps)
     assert meta["overrides"] == {"flows.0.a_min": 0.5}
     parquet = pd.read_parquet(local / "trials.parquet")
     pd.testing.assert_frame_equal(parquet, table, check_dtype=False)

@@ -172,3 +172,18 @@ def test_run_outcome_aggregates_over_flows():
     assert d["collisions"] == 1 and d["time_to_goal"] == 12.5
     empty = RunOutcome(False, float("nan"), 1.0, 0, 0.0, ())
     assert math.isnan(empty.min_rate) and empty.time_below == 0.0
+
+
+def test_flow_statistics_keep_the_rate_unit_and_average_the_delivered_frames_per_second():
+    from commsnav.core.metrics import RATE_UNIT_SHARE, RATE_UNIT_SLOT, rate_unit
+
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    share = np.array([0.0, 0.9, 1.0, 0.4, 0.8])
+    fps = np.array([0.0, 13.5, 15.0, 6.0, 12.0])
+    stats = flow_statistics(t, share, 0.5, 1.0, "s_ap", RATE_UNIT_SHARE, fps)
+    assert stats.rate_unit == RATE_UNIT_SHARE
+    assert stats.mean_delivered_fps == pytest.approx((13.5 + 15.0 + 6.0) / 3)  # left Riemann sum, no warm-up
+    assert stats.time_below == pytest.approx(1.0) and stats.mean_rate == pytest.approx((0.9 + 1.0 + 0.4) / 3)
+    assert math.isnan(flow_statistics(t, share, 0.5, 1.0, "s_ap").mean_delivered_fps)
+    assert rate_unit(15.0) == RATE_UNIT_SHARE and rate_unit("saturate") == RATE_UNIT_SLOT
+    assert rate_unit(None) == RATE_UNIT_SLOT
