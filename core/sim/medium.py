@@ -6,8 +6,9 @@ slot (docs/channel.md, "The medium"):
 
 1. **What each radio tries.** A radio with a control frame queued sends it (control before
    data). Otherwise it draws (neighbour j, flow k) with probability ``alpha[i, j, k]``, the
-   routing's time shares, and tries to send a packet of flow k to j if it holds one (sources
-   are backlogged); the rest of the slot it stays quiet. alpha is what a node *tries* to use;
+   routing's time shares, and tries to send a packet of flow k to j if it holds one (a
+   backlogged source always does, a stream's source holds its queue: :mod:`.ledger`); the
+   rest of the slot it stays quiet. alpha is what a node *tries* to use;
    what it gets is decided below.
 2. **Time on the air.** Every contender starts at a random offset within the slot. A data
    exchange (frame, acknowledgement, the radios' turnaround: the per-hop time the slot
@@ -26,8 +27,8 @@ slot (docs/channel.md, "The medium"):
    receiver. With nobody else on the air this is exactly the link's success probability
    without interference.
 5. **Outcomes.** Data is unicast and acknowledged: a success moves the packet on exactly as
-   in :mod:`.network`; a failed relay packet stays queued and is dropped after
-   ``mac_retries`` retries (the source, backlogged, just tries again). Control frames follow
+   in :mod:`.network`; a failed packet of a relay or a stream's source stays queued and is
+   dropped after ``mac_retries`` retries (a backlogged source just tries again). Control frames follow
    :mod:`.mesh`.
 
 A radio sends at most one frame per slot (its pipeline), so a control message costs its
