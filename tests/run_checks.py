@@ -21,11 +21,13 @@ airtime take their share).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_flow
 
-from commsnav.core.metrics import flow_statistics, path_length
+from commsnav.core.metrics import flow_statistics, path_length, rate_unit
 from commsnav.core.mission.task import resolve_task
 from commsnav.core.mission.team import routing_spec
 from commsnav.core.sim.runner import run_to_end, simulate
@@ -84,7 +86,7 @@ def capacities(tick, mean_rates):
 
 
 def delivered_and_allowed(mission, ticks, truth, flows):
-    """Mean delivered rate and what the routing allowed per flow, over the post-warm-up ticks.
+    """Mean delivered packets per slot and what the routing allowed per flow, after warm-up.
 
     What is allowed over a run is the max-flow of the time-averaged capacities: every cut of
     the team bounds the packets that cross it over the run by its mean capacity (relay queues
@@ -100,8 +102,12 @@ def delivered_and_allowed(mission, ticks, truth, flows):
     cap = np.mean([capacities(tk, truth.links(tk.positions, rng).mean)
                    for tk, e in zip(ticks, early, strict=True) if e], axis=0)
     allowed = np.array([max_flow(cap[:, :, k], s, d) for k, (s, d) in enumerate(flows)])
-    rates = np.array([tk.rates for tk in ticks])
-    return rates[t >= window].mean(axis=0), allowed
+    # a stream cannot deliver more than its source offers: the routing's max-flow capped by the load
+    sim = mission.spec.simulation
+    loads = [f.load_fps for f in mission.spec.flows]
+    offered = np.array([math.inf if x == "saturate" else float(x) / sim.packet_rate for x in loads])
+    per_slot = np.array([tk.delivered_fps for tk in ticks]) / sim.packet_rate
+    return per_slot[t >= window].mean(axis=0), np.minimum(allowed, offered)
 
 
 def assert_statistics_match(mission, ticks, outcome, task_robot):
@@ -109,8 +115,11 @@ def assert_statistics_match(mission, ticks, outcome, task_robot):
     t = np.array([tk.t for tk in ticks])
     rates = np.array([tk.rates for tk in ticks])
     window = mission.spec.simulation.window
+    fps = np.array([tk.delivered_fps for tk in ticks])
     for k, stats in enumerate(outcome.flows):
-        assert flow_statistics(t, rates[:, k], stats.a_min, window, stats.flow) == stats
+        assert stats.rate_unit == rate_unit(mission.spec.flows[k].load_fps)
+        again = flow_statistics(t, rates[:, k], stats.a_min, window, stats.flow, stats.rate_unit, fps[:, k])
+        assert again == stats
     assert outcome.collisions >= ticks[-1].collisions
     assert all(a.collisions <= b.collisions for a, b in zip(ticks, ticks[1:], strict=False))
     assert outcome.duration >= t[-1] and outcome.duration - t[-1] < t[1] - t[0] + 1e-9

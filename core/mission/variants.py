@@ -56,6 +56,13 @@ def with_section(mission: Mission, section: str, **fields: Any) -> Mission:
     return Mission(type(mission.spec).model_validate(data), mission.map, mission.source, mission.digest)
 
 
+def with_load(mission: Mission, load_fps: float | str) -> Mission:
+    """The mission with every flow's ``load_fps`` replaced (e.g. ``"saturate"``: backlogged sources)."""
+    data = mission.spec.model_dump()
+    data["flows"] = [{**f, "load_fps": load_fps} for f in data["flows"]]
+    return Mission(type(mission.spec).model_validate(data), mission.map, mission.source, mission.digest)
+
+
 def old_world(mission: Mission) -> Mission:
     """The mission in the simulator's world before the shared medium (see the module docstring)."""
     return with_world(mission, world="none", medium="ideal")

@@ -107,7 +107,8 @@ def test_an_infeasible_point_is_recorded_and_the_table_reads_without_options(loc
     row = done[(done["point"] == 1) & (done["system"] == "centralized") & (done["trial"] == 1)].iloc[0]
     assert row["min_rate_scout_ap"] == pytest.approx(meta["outcome"]["flows"][0]["min_rate"])
     # and say what the rates are in (lab-tee streams 15 frames/s: a share)
-    assert (done["rate_unit_scout_ap"] == meta["flows"][0]["rate_unit"] == "share of the stream").all()
+    assert meta["flows"][0]["rate_unit"] == "share of the stream"
+    assert (done["rate_unit_scout_ap"] == "share of the stream").all()
     assert (done["load_fps_scout_ap"] == 15).all()
     assert done["mean_delivered_fps_scout_ap"].between(0, 16).all()
     fps = meta["outcome"]["flows"][0]["mean_delivered_fps"]

@@ -68,7 +68,9 @@ def test_hybrid_reaches_the_goal_keeping_the_rate(old_corner):
     # the statistics are those of the logged samples
     t = np.array([tk.t for tk in ticks])
     r = np.array([tk.rates[0] for tk in ticks])
-    assert flow_statistics(t, r, 0.5, mission.spec.simulation.window, flow.flow) == flow
+    fps = np.array([tk.delivered_fps[0] for tk in ticks])
+    assert flow.rate_unit == "share of the stream"  # the bundled corner streams 15 frames/s
+    assert flow_statistics(t, r, 0.5, mission.spec.simulation.window, flow.flow, flow.rate_unit, fps) == flow
 
 
 def test_distributed_gets_stuck_before_the_corner(old_corner):

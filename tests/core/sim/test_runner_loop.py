@@ -166,5 +166,7 @@ def test_delivered_rates_come_from_the_routing_and_the_outcome_from_the_ticks(te
     assert rates[0] == 0.0 and rates[-1] > 0.3
     t = np.array([tk.t for tk in ticks])
     sim = ideal.spec.simulation
-    want = flow_statistics(t, rates, ideal.spec.flows[0].a_min, sim.window, out.flows[0].flow)
-    assert out.flows[0] == want
+    fps = np.array([tk.delivered_fps[0] for tk in ticks])
+    want = flow_statistics(t, rates, ideal.spec.flows[0].a_min, sim.window, out.flows[0].flow,
+                           out.flows[0].rate_unit, fps)
+    assert out.flows[0] == want and want.rate_unit == "share of the stream"  # lab-tee streams

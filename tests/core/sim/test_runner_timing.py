@@ -15,6 +15,7 @@ import pytest
 from sim_script import AP, RELAY, SCOUT, K, N, Script, run, still
 
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.variants import with_load
 from commsnav.core.mission.world_spec import KinematicsSpec
 from helpers import with_section, with_world
 
@@ -35,11 +36,11 @@ def test_rounds_fall_on_the_step_nearest_the_controller_period(tee, rate_hz, eve
 
 
 def test_the_medium_carries_packet_rate_slots_per_second(tee):
-    """The scout routes all its airtime to the ap: it sends in every slot of the run
-    (50 slots/s here) unless it defers or carries control frames, never more."""
+    """The scout, a backlogged source, routes all its airtime to the ap: it sends in every slot
+    of the run (50 slots/s here) unless it defers or carries control frames, never more."""
     alpha = np.zeros((N, N, K))
     alpha[SCOUT, AP, 0] = 1.0
-    ticks, _ = run(tee, Script(still(), alpha=alpha), duration=2.0)
+    ticks, _ = run(with_load(tee, "saturate"), Script(still(), alpha=alpha), duration=2.0)
     c = ticks[-1].medium
     slots = 2.0 * tee.spec.simulation.packet_rate
     sent = c.data_slots[SCOUT] + c.control_slots[SCOUT] + c.deferred[SCOUT]

@@ -13,6 +13,7 @@ import pytest
 
 from commsnav.core.control.configs import WaypointSchedule
 from commsnav.core.mission.loader import load_mission
+from commsnav.core.mission.variants import with_load
 from commsnav.core.mission.world_spec import KinematicsSpec, LocalisationSpec, WorldSpec
 from commsnav.core.planner import plan_mission
 from commsnav.core.sim.bodies import Localisation
@@ -101,9 +102,10 @@ def test_a_drawn_world_is_the_model_with_the_drawn_parameters(tee):
 def test_differential_drive_follows_the_single_integrators_waypoints(tee):
     """Stated tolerance: the drive's paths stay within 0.25 m (Hausdorff) of the single
     integrators' (measured 0.16 m centralized, 0.12 m hybrid), every robot passes the same
-    waypoints in the same order, and both reach the goal."""
+    waypoints in the same order, and both reach the goal. Measured with backlogged sources, so
+    run with them (a stream's frame draws change the seeded world the two runs share)."""
     mission, _, wp = tee
-    point = old_world(mission)
+    point = old_world(with_load(mission, "saturate"))
     drive = with_world(point, kinematics=KinematicsSpec(model="differential_drive"))
     for system in ("centralized", "hybrid"):
         a, out_a = run(point, wp, system)
