@@ -115,19 +115,17 @@ def run_layout(
         duration: simulated seconds (> 0).
         seed: seeds the medium's generator and the broadcasts' phases.
         payload_bytes: data bytes per frame of every flow (default the medium's ``max_payload``).
-        loads: frames per second every flow's source offers; None (or None per flow) is a
-            saturated source. Finite loads need the stream sources of the flow ledger and are
-            refused until it has them.
+        loads: frames per second every flow's source offers (a stream,
+            :class:`~.ledger.FlowLedger`); None (or None per flow) is a saturated source.
         queue_cap: frames every relay queue holds per flow.
 
     Returns:
         The delivered frames per flow, the medium's counters and the broadcasts' fate.
 
     Raises:
-        ValueError: on bad routes, a finite load, or a non-positive duration.
+        ValueError: on bad routes, loads that are not one per route or not positive, or a
+            non-positive duration.
     """
-    if loads is not None and any(load is not None for load in loads):
-        raise ValueError("finite loads need the flow ledger's stream sources; pass None (saturated)")
     x = np.asarray(positions, dtype=np.float64)
     n = x.shape[0]
     if duration <= 0 or not routes or any(len(p) < 2 or len(set(p)) != len(p) for p in routes):
@@ -143,6 +141,10 @@ def run_layout(
     flows = [(int(p[0]), int(p[-1])) for p in routes]
     m = SharedMedium(n, flows, queue_cap, config, rng, channel.mean_at_sinr, deliver, payload_bytes)
     m.set_links(static_links(channel, x))
+    if loads is not None:
+        if len(loads) != len(routes):
+            raise ValueError(f"expected {len(routes)} loads, got {len(loads)}")
+        m.set_sources([None if fps is None else fps / PACKET_RATE for fps in loads], rng)
     alpha, alive = routing(n, routes), np.ones(n, dtype=np.bool_)
     phase = np.random.default_rng([seed, 1])
     slots = max(1, round(duration * PACKET_RATE))

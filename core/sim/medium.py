@@ -9,9 +9,9 @@ constants in :mod:`.radio`:
    node holding frames of several flows picks one in proportion to its share
    ``sum_j alpha[i, j, k]`` for that flow, and its next hop j in proportion to
    ``alpha[i, j, k]`` (a routing table). The MAC decides *when*. A relay holds what it
-   received; a source holds a frame when its flow's ledger says so (``_source_holds``,
-   ``_source_next``, ``_source_sent``, ``_source_dropped``: backlogged here, a stream's
-   finite source overrides them).
+   received; a backlogged source always holds a frame, a stream's source holds what its
+   source queue holds (:class:`~.ledger.FlowLedger`: its frames enter the queue at the slot
+   they are offered, and wake an idle source).
 2. **Unslotted CSMA-CA.** Before each attempt the radio waits a random number of backoff
    periods (``0 .. 2**BE - 1`` of 320 us, BE from macMinBE 3), then makes a clear channel
    assessment (mode 1): the summed power of the frames on the air at that instant against
@@ -180,21 +180,51 @@ class SharedMedium(FlowLedger, Radios):
                 self._table[i][f] = (hops.tolist(), np.cumsum(col[hops]).tolist()) if hops.size else None
         self._alpha = alpha
 
-    # -- the ledger's view of the sources (backlogged: a source always holds a frame) ---------
+    # -- the ledger's view of the sources ----------------------------------------------------
+    def set_sources(self, loads: Sequence[float | None], rng: np.random.Generator,
+                    payloads: Sequence[int] | None = None) -> None:
+        """:meth:`FlowLedger.set_sources`, and every flow's frames then hold the air for its payload."""
+        FlowLedger.set_sources(self, loads, rng, payloads)
+        if payloads is not None:
+            self._data_time = [self.config.frame_time(int(b)) for b in payloads]
+
     def _source_holds(self, flow: int, now: float) -> bool:
-        """Whether the source of ``flow`` holds a frame at ``now``."""
-        return True
+        """Whether the source of ``flow`` holds a frame: always if backlogged, else its queue's."""
+        s = self._sources[flow]
+        return bool(self._backlogged[s, flow]) or self._queue[s][flow] > 0
 
     def _source_next(self, flow: int, now: float) -> float:
-        """When, after ``now``, the source of ``flow`` next holds a frame (inf: not by itself)."""
+        """A stream's next frame wakes its source when it arrives (:meth:`advance`): never by itself."""
         return math.inf
 
     def _source_sent(self, flow: int) -> None:
         """A frame of ``flow`` left its source (acknowledged by the first hop)."""
-        self._generated[flow] += 1
+        s = self._sources[flow]
+        if self._backlogged[s, flow]:
+            self._generated[flow] += 1  # a backlog's frame counts once it has left
+        else:
+            self._queue[s][flow] -= 1  # a stream's frame was counted when it was offered
 
-    def _source_dropped(self, flow: int) -> None:
+    def _source_gave_up(self, flow: int) -> None:
         """The source's MAC gave up on a frame of ``flow`` (a backlogged source sends another)."""
+        s = self._sources[flow]
+        if not self._backlogged[s, flow]:
+            self._queue[s][flow] -= 1
+            self._dropped[s][flow] += 1
+
+    def _offer(self, arrivals: IntArray | None, start: float, until: float) -> None:
+        """Run the events up to each slot that brings stream frames, admit them, wake idle sources."""
+        if arrivals is None:
+            return
+        slot_time = self.config.slot_time
+        for s in arrivals.any(axis=1).nonzero()[0].tolist():
+            t = min(start + s * slot_time, until)
+            self._run(t)
+            self._admit(arrivals[s], np.asarray(self._alive, dtype=np.bool_))
+            for f in arrivals[s].nonzero()[0].tolist():
+                i = self._sources[f]
+                if self._state[i] == IDLE and self._alive[i] and self._table[i][f] is not None:
+                    self._serve(i, t)
 
     # -- the events --------------------------------------------------------------------------
     def advance(self, alpha: FloatArray, alive: BoolArray, slots: int, now: float) -> IntArray:
@@ -227,6 +257,7 @@ class SharedMedium(FlowLedger, Radios):
         self._out = [0] * self.k
         if slots == 0:
             return np.zeros(self.k, dtype=np.int64)
+        arrivals = self._stream_arrivals(slots)  # the streams' frames, slot by slot (None: all backlogged)
         # calls never overlap: a call starts where the last one ended if that is later than now,
         # and what fell between the two (a motion step longer than its slots) is handled first
         start = max(now, self._clock)
@@ -238,6 +269,7 @@ class SharedMedium(FlowLedger, Radios):
         for i in range(n):
             if self._state[i] == IDLE and self._alive[i]:
                 self._serve(i, start)
+        self._offer(arrivals, start, until)
         self._run(until)
         self._slots += slots
         return np.array(self._out, dtype=np.int64)
@@ -339,7 +371,7 @@ class SharedMedium(FlowLedger, Radios):
         else:
             self._attempts[i][f] = 0
             if self._sources[f] == i:
-                self._source_dropped(f)
+                self._source_gave_up(f)
             else:
                 self._queue[i][f] -= 1
                 self._dropped[i][f] += 1

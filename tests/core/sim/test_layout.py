@@ -44,8 +44,16 @@ def test_a_seed_fixes_a_run():
 
 
 @pytest.mark.parametrize("bad", [{"routes": [[0]]}, {"routes": [[0, 1, 0]]}, {"duration": 0.0},
-                                 {"loads": [10.0]}])
+                                 {"loads": [10.0, 5.0]}, {"loads": [-1.0]}])
 def test_bad_layouts_are_refused(bad):
     args = {"routes": [[0, 1]], "duration": 1.0} | bad
     with pytest.raises(ValueError):
         run_layout(X, CH, args.pop("routes"), **args)
+
+
+def test_a_stream_below_capacity_is_delivered_whole_and_conserved():
+    # 10 frames/s over one clear hop: far below the hop's ~46 frames/s, so all of it arrives
+    r = run_layout(X, CH, [[0, 1]], duration=20.0, loads=[10.0])
+    assert 195 <= int(r.generated[0]) <= 201
+    assert int(r.delivered[0]) >= int(r.generated[0]) - 2  # at most the frames still in flight
+    assert int(r.dropped[0]) == 0
