@@ -40,8 +40,8 @@ IDEAL_BEFORE = (
 # the shared medium's numbers: the same seeded run on the event-driven medium before it had
 # stream sources (commit 29ade89)
 SHARED_BEFORE = (
-    [[22], [22], [22], [22], [23], [22], [22], [22], [23], [22], [23], [22], [22], [22], [23], [22], [22], [22],
-     [22], [22]],
+    [[22], [22], [22], [22], [23], [22], [22], [22], [23], [22], [23], [22], [22], [22], [23], [22],
+     [22], [22], [22], [22]],
     [445], [[0], [0], [1], [0]],
 )
 
