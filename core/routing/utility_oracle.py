@@ -68,6 +68,8 @@ def solve_utility_problem(
                 obj = obj + weight * cp.log(cp.minimum(m[i], max(1.0, amin)) - shift)
     prob = cp.Problem(cp.Maximize(obj), cons)
     prob.solve(solver=cp.CLARABEL)
+    if prob.status == "optimal_inaccurate":  # the same tolerances on the unscaled problem
+        prob.solve(solver=cp.CLARABEL, equilibrate_enable=False)
     if prob.status not in ("optimal", "optimal_inaccurate"):
         k = len(flows)
         return UtilityOptimum(np.full((n, n, k), np.nan), np.full((n, k), np.nan), str(prob.status))
