@@ -44,6 +44,25 @@ class PolygonMapSpec(_Strict):
     locations: Locations = Field(default_factory=dict, description="Named points.")
 
 
+class CleanSpec(_Strict):
+    """How a grid map is cleaned on load (docs/maps.md, "Cleaning")."""
+
+    enabled: bool = Field(default=True, description="Clean at all (false: the raw free cells).")
+    sliver_width: float = Field(
+        default=0.3, ge=0.0, le=10.0,
+        description="m; free parts narrower than this are removed (laser-ray slivers)."
+    )
+    min_area: float = Field(
+        default=0.2, ge=0.0, le=1.0e4,
+        description="m^2; free components smaller than this are dropped (islands, specks)."
+    )
+    simplify: float | None = Field(
+        default=None, ge=0.0, le=100.0,
+        description="m; simplification tolerance of the free polygon (default and at most: "
+        "the resolution).",
+    )
+
+
 class GridMapSpec(_Strict):
     """A ROS map_server occupancy grid YAML (plus optional name, note and locations)."""
 
@@ -60,6 +79,7 @@ class GridMapSpec(_Strict):
     name: Text = ""
     note: Text = ""
     locations: Locations = Field(default_factory=dict, description="Named points.")
+    clean: CleanSpec = Field(default_factory=CleanSpec, description="Cleaning on load.")
 
     @model_validator(mode="after")
     def _thresholds(self) -> GridMapSpec:

@@ -19,16 +19,49 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import shapely
-from shapely import affinity
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
 from commsnav.core.arrays import FloatArray
+from commsnav.core.map_clean import (
+    BoolGrid,
+    CleanReport,
+    CleanSettings,
+    cells_polygon,
+    clean_free,
+    free_runs,
+)
 
 THIN_WALL_THICKNESS = 0.05  # metres removed from free space around a thin wall
-# A grid map is built from the runs of free cells of its rows; past this many runs the union
-# takes minutes (a noise image: 250 x 250 pixels is 16000 runs and 2 s, 800 x 800 is 3 minutes).
+# A grid map is built from the runs of free cells of its rows (after cleaning); past this many
+# runs the union takes minutes (a noise image: 250 x 250 pixels is 16000 runs and 2 s).
 MAX_FREE_RUNS = 20_000
+
+
+@dataclass(frozen=True, eq=False)
+class MapGrid:
+    """The occupancy grid a map was built from: raw and cleaned free cells.
+
+    Attributes:
+        raw: (H, W) free cells of the image (row 0 at the top).
+        cleaned: (H, W) free cells after cleaning (a subset of ``raw``).
+        resolution: metres per cell.
+        origin: world position of the lower-left corner of the lower-left cell.
+        report: what cleaning removed.
+    """
+
+    raw: BoolGrid
+    cleaned: BoolGrid
+    resolution: float
+    origin: tuple[float, float]
+    report: CleanReport
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the image in world coordinates (for imshow)."""
+        h, w = self.raw.shape
+        x0, y0 = self.origin
+        return x0, x0 + w * self.resolution, y0, y0 + h * self.resolution
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +75,7 @@ class Map:
         wall_weights: (W,) weight of one crossing of each segment.
         locations: named points.
         note: free text, e.g. that the geometry is approximate.
+        grid: the occupancy grid of a map_server map (None for a polygon map).
     """
 
     name: str
@@ -50,6 +84,7 @@ class Map:
     wall_weights: FloatArray
     locations: Mapping[str, tuple[float, float]]
     note: str = ""
+    grid: MapGrid | None = None
     _eroded: dict[float, BaseGeometry] = field(default_factory=dict, repr=False)
 
     @property
@@ -148,8 +183,9 @@ def map_from_grid(
     free_thresh: float,
     locations: Mapping[str, tuple[float, float]],
     note: str = "",
+    clean: CleanSettings | None = None,
 ) -> Map:
-    """Build a map from an occupancy grid (ROS map_server semantics).
+    """Build a map from an occupancy grid (ROS map_server semantics), cleaned on the way.
 
     Args:
         name: map name.
@@ -160,34 +196,52 @@ def map_from_grid(
         free_thresh: threshold below which a cell is free.
         locations: named points.
         note: free text.
+        clean: how the free cells are cleaned (:mod:`.map_clean`; default settings if None).
 
     Raises:
-        ValueError: the free space has more than :data:`MAX_FREE_RUNS` runs of free cells.
+        ValueError: the cleaned free space has more than :data:`MAX_FREE_RUNS` runs of free
+            cells.
     """
-    free_cells = occupancy < free_thresh
-    height = free_cells.shape[0]
-    padded = np.zeros((height, free_cells.shape[1] + 2), dtype=np.int8)
-    padded[:, 1:-1] = free_cells
-    runs = int(np.count_nonzero(np.diff(padded, axis=1) == 1))
+    settings = clean if clean is not None else CleanSettings()
+    raw = np.asarray(occupancy < free_thresh)
+    cleaned, report = clean_free(raw, resolution, settings)
+    runs = free_runs(cleaned)
     if runs > MAX_FREE_RUNS:
         raise ValueError(
-            f"the free space is too fragmented: {runs} runs of free cells along the rows, at most "
-            f"{MAX_FREE_RUNS} (is the image noise? clean or downsample it)"
+            f"the free space is too fragmented: {runs} runs of free cells along the rows after "
+            f"cleaning, at most {MAX_FREE_RUNS} (is the image noise? raise clean.sliver_width "
+            f"or downsample it)"
         )
-    boxes: list[BaseGeometry] = []
-    # Union the boxes of each row's runs of free cells in integer cell units (field notes 6).
-    for row in range(height):
-        line = np.concatenate([[False], free_cells[row], [False]]).astype(np.int8)
-        edges = np.flatnonzero(np.diff(line))
-        y0 = height - 1 - row
-        boxes.extend(box(s, y0, e, y0 + 1) for s, e in zip(edges[::2], edges[1::2], strict=True))
-    if not boxes:
-        space: BaseGeometry = Polygon()
-    else:
-        space = shapely.union_all(boxes)
-        space = affinity.scale(space, resolution, resolution, origin=(0, 0))
-        space = affinity.translate(space, origin[0], origin[1])
-    return _finish(name, space, np.zeros((0, 4)), locations, note, tolerance=resolution)
+    tol = 0.0
+    if settings.enabled:
+        tol = resolution if settings.simplify is None else min(settings.simplify, resolution)
+    space = cells_polygon(cleaned, resolution, origin, tol)
+    report = CleanReport(**{**report.__dict__, "polygon_vertices": int(shapely.get_num_coordinates(space))})
+    grid = MapGrid(raw, cleaned, resolution, (float(origin[0]), float(origin[1])), report)
+    out = _finish(name, space, np.zeros((0, 4)), locations, note,
+                  tolerance=0.0 if tol > 0 else resolution)
+    return Map(out.name, out.free, out.walls, out.wall_weights, out.locations, out.note, grid)
+
+
+def keep_parts(the_map: Map, points: FloatArray) -> Map:
+    """The map with only the parts of free space that hold one of ``points`` (M, 2).
+
+    Free components no robot starts in, and no named location lies in, cannot be reached:
+    dropping them keeps every later geometric query small.
+    """
+    parts = [g for g in shapely.get_parts(the_map.free) if isinstance(g, Polygon)]
+    if len(parts) <= 1:
+        return the_map
+    pts = shapely.points(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    keep = [g for g in parts if bool(np.any(shapely.intersects(g, pts)))]
+    if len(keep) == len(parts) or not keep:
+        return the_map
+    space = MultiPolygon(keep) if len(keep) > 1 else keep[0]
+    out = _finish(the_map.name, space, np.zeros((0, 4)), the_map.locations, the_map.note, 0.0)
+    thin = the_map.walls[the_map.wall_weights == 1.0]
+    walls = np.vstack([out.walls, thin]) if len(thin) else out.walls
+    weights = np.concatenate([out.wall_weights, np.ones(len(thin))])
+    return Map(out.name, out.free, walls, weights, out.locations, out.note, the_map.grid)
 
 
 def _finish(

@@ -34,7 +34,8 @@ from pydantic import BaseModel, ValidationError
 
 from commsnav.core import safeio
 from commsnav.core.errors import DataError, MissionError
-from commsnav.core.maps import Map, map_from_grid, map_from_polygons, shape_of
+from commsnav.core.map_clean import CleanSettings
+from commsnav.core.maps import Map, keep_parts, map_from_grid, map_from_polygons, shape_of
 from commsnav.core.mission.checks import check_mission
 from commsnav.core.mission.model import Mission
 from commsnav.core.mission.overrides import OverrideError, apply_overrides, overrides_at
@@ -179,6 +180,8 @@ def _load(path: Path, source: _Source, overrides: Mapping[str, Any]) -> Mission:
             raise MissionError(path, "map", f"{map_path}: {exc.detail}") from None
         the_map, map_bytes = _load_map(map_path, map_raw, source)
         check_mission(spec, the_map, path)
+        anchors = [r.start for r in spec.robots] + list(the_map.locations.values())
+        the_map = keep_parts(the_map, np.asarray(anchors, dtype=np.float64))
     except MissionError as exc:
         raise _blame(exc, overrides) from None
     given = json.dumps(overrides, sort_keys=True, default=str).encode() if overrides else b""
@@ -227,6 +230,7 @@ def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
                 grid.free_thresh,
                 grid.locations,
                 grid.note,
+                CleanSettings(**grid.clean.model_dump()),
             )
         except ValueError as exc:
             raise MissionError(path, "image", str(exc)) from None

@@ -314,4 +314,4 @@ def _ray_reach(region: BaseGeometry, origins: FloatArray, dirs: FloatArray, far:
     out = np.full(len(origins), np.inf)
     np.minimum.at(out, index, np.linalg.norm(pts - origins[index], axis=1))
     out[~np.isfinite(out)] = 0.0
-    return np.maximum(out - 1e-6, 0.0)
+    return np.asarray(np.maximum(out - 1e-6, 0.0), dtype=np.float64)

@@ -4,11 +4,11 @@ Sensing robots must end within their goal's tolerance; where the support robots 
 planner's choice. The search (random sampling cost 2.6-3.3 s in the prototype, field notes 8):
 
 1. a tree joining the flows' fixed ends (goals, static robots) in free space eroded by the
-   relay radius (:func:`flow_tree`, a greedy Steiner tree): shortest paths, each a
-   visibility graph over the reflex vertices of the eroded polygon (good relay placements
-   hug the inner corners, which is where those paths bend), a path that joins the tree
-   cut where it meets it, so relays shared by several flows (goals in different branches)
-   are placed once;
+   relay radius (:func:`flow_tree`, a greedy Steiner tree): shortest paths on the eroded
+   polygon's grid roadmap pulled taut (:mod:`.roadmap`; good relay placements hug the
+   inner corners, which is where those paths bend), a path that joins the tree cut where
+   it meets it, so relays shared by several flows (goals in different branches) are
+   placed once;
 2. seeds: relays at the corners of the tree's branches (the rest splitting the longest
    hops), and relays evenly spaced along them, in proportion to the branches' lengths;
    support robots are assigned to slots by the smallest total squared distance from their
@@ -34,15 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
-from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.geometry.polygon import orient
 
 from commsnav.core.arrays import FloatArray
 from commsnav.core.errors import PlanningError
 from commsnav.core.planner.budget import Budget
+from commsnav.core.planner.roadmap import Roadmap, build_roadmap, polygon_parts
 from commsnav.core.planner.routes import Regions
 from commsnav.core.planner.validity import Validity, infeasible_error
 
@@ -72,45 +69,24 @@ class GoalSearch:
 
 
 def shortest_path(region: BaseGeometry, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Shortest path from a to b inside ``region`` (visibility graph on reflex vertices).
+    """A shortest path from a to b inside ``region``, on its grid roadmap (:mod:`.roadmap`).
+
+    Cost: O(C + N log N) for the roadmap's C grid cells and N nodes; a caller with several
+    paths in one region builds the roadmap once (:func:`flow_tree` does).
 
     Returns:
-        (P, 2) vertices from a to b; the straight segment if nothing better is found.
+        (P, 2) vertices from a to b; the straight segment if no path joins them.
     """
-    part = _component(region, a)
-    verts = [np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)]
-    poly = orient(part, 1.0)  # free space on the left of every ring
-    for ring in [poly.exterior, *poly.interiors]:
-        c = np.asarray(ring.coords)[:-1]
-        if len(c) < 3:
-            continue
-        u, w = c - np.roll(c, 1, axis=0), np.roll(c, -1, axis=0) - c
-        turn = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-        verts.extend(c[turn < 0])  # reflex vertices: where a shortest path can bend
-    pts = np.asarray(verts)
-    n = len(pts)
-    i, j = np.triu_indices(n, k=1)
-    lines = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
-    fat = part.buffer(1e-6)
-    shapely.prepare(fat)
-    ok = shapely.covered_by(lines, fat)
-    w = np.linalg.norm(pts[i] - pts[j], axis=1)
-    graph = coo_matrix((w[ok], (i[ok], j[ok])), shape=(n, n)).tocsr()
-    dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
-    if not np.isfinite(dist[1]):
-        return pts[:2]
-    path = [1]
-    while path[-1] != 0:
-        path.append(int(pred[path[-1]]))
-    return pts[path[::-1]]
+    return roadmap_of(region, a).path(a, b)
 
 
-def _component(region: BaseGeometry, point: FloatArray) -> Polygon:
-    parts = [g for g in shapely.get_parts(region) if isinstance(g, Polygon) and not g.is_empty]
+def roadmap_of(region: BaseGeometry, point: FloatArray) -> Roadmap:
+    """The roadmap of the part of ``region`` holding ``point`` (or nearest to it)."""
+    parts = polygon_parts(region)
     if not parts:
         raise PlanningError("no free space is left for the support robots' radius")
-    dist = [float(shapely.distance(g, shapely.points(point))) for g in parts]
-    return parts[int(np.argmin(dist))]
+    dist = shapely.distance(np.array(parts, dtype=object), shapely.points(point))
+    return build_roadmap(parts[int(np.argmin(dist))])
 
 
 def path_corners(path: FloatArray) -> FloatArray:
@@ -267,11 +243,17 @@ def flow_tree(validity: Validity, base: FloatArray, region: BaseGeometry,
     if not terms:  # every flow has a free end: relays between a static robot and the goals
         static = [i for i in range(len(base)) if i not in validity.mission.mobile]
         return [shortest_path(region, base[static[0]], base[validity.mission.mobile[0]])]
+    roadmap = roadmap_of(region, base[terms[0]])
     joined = [terms[0]]
     branches: list[FloatArray] = []
     todo = [t for t in terms[1:] if np.linalg.norm(base[t] - base[terms[0]]) > 1e-9]
+    from_joined: dict[int, dict[int, FloatArray]] = {}
     while todo:
-        pairs = [(t, shortest_path(region, base[u], base[t])) for t in todo for u in joined]
+        for u in joined:  # one Dijkstra per joined terminal, all targets at once
+            if u not in from_joined:
+                got = roadmap.paths_from(base[u], [base[t] for t in terms])
+                from_joined[u] = dict(zip(terms, got, strict=True))
+        pairs = [(t, from_joined[u][t]) for t in todo for u in joined]
         t, path = min(pairs, key=lambda tp: _length(tp[1]))
         branches.append(_cut(path, branches))
         joined.append(t)
