@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -78,11 +79,13 @@ def plan(
     for target in (output, plot):
         if target is not None:
             safewrite.check_target(target)  # before planning, not after
+    started = time.monotonic()  # the time limit covers loading (building the map) too
     loaded = load_mission(mission)
     if as_json:
-        result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm)
+        result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm,
+                              started=started)
     else:
-        result = plan_with_progress(loaded, seed, time_limit, algorithm)
+        result = plan_with_progress(loaded, seed, time_limit, algorithm, started)
     common.write_text(output, json.dumps(result.to_dict(), indent=1) + "\n")
     if plot is not None:
         from commsnav.cli.plot_plan import plot_plan
@@ -96,7 +99,7 @@ def plan(
 
 
 def plan_with_progress(loaded: Any, seed: int, time_limit: float | None,
-                       algorithm: str | None) -> Plan:
+                       algorithm: str | None, started: float | None = None) -> Plan:
     """Plan a mission with a transient progress bar on stderr (used by plan, simulate, deploy)."""
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
                TextColumn("{task.fields[info]}"))
@@ -109,7 +112,7 @@ def plan_with_progress(loaded: Any, seed: int, time_limit: float | None,
                        info=f"{p.formations} formations, {p.solves} SOCPs")
 
         return plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm,
-                            progress=show)
+                            progress=show, started=started)
 
 
 def summary(result: Plan, output: Path, plot: Path | None) -> dict[str, Any]:

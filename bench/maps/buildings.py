@@ -43,6 +43,12 @@ A_TOTAL = 0.4  # a_min of each of K flows: A_TOTAL / K
 MAX_MOBILE = 8
 WITNESS_EXTRA = 0.01  # the witness must beat the margin by this much
 KINDS = ("tee_up", "tee_down", "cross", "loop", "room_up", "room_down", "dead_end")
+# Families added with the real SLAM maps: a ring corridor with rooms behind doors off it,
+# deep rooms at the end of long corridors, an open-plan floor with desks and pillars.
+NEW_KINDS = ("ring_rooms", "deep_room", "open_plan")
+PILLAR = 0.4  # m, side of a square pillar
+DESK = (1.6, 0.8)  # m
+AISLE = 1.0  # m; desks and pillars keep this far from the centreline
 
 
 @dataclass
@@ -55,6 +61,7 @@ class Building:
     locations: dict[str, int] = field(default_factory=dict)  # name -> node
     branch: dict[str, str] = field(default_factory=dict)  # location -> feature it is in
     kinds: list[str] = field(default_factory=list)
+    holes: list[tuple[float, float, float, float]] = field(default_factory=list)  # obstacles
 
     def node(self, x: float, y: float) -> int:
         p = (round(x, 3), round(y, 3))
@@ -70,26 +77,31 @@ class Building:
         return np.asarray(self.nodes[self.locations[name]], dtype=float)
 
     def free(self) -> shapely.Geometry:
-        return shapely.union_all([shapely.box(*r) for r in self.rects])
+        space = shapely.union_all([shapely.box(*r) for r in self.rects])
+        if self.holes:
+            space = space.difference(shapely.union_all([shapely.box(*r) for r in self.holes]))
+        return space
 
 
 def _r(v: float) -> float:
     return round(float(v) * 10.0) / 10.0
 
 
-def building(rng: np.random.Generator) -> Building:
-    """Draw a building: the start room, a spine and 1-3 features along it."""
+def building(rng: np.random.Generator, family: tuple[str, ...] = KINDS) -> Building:
+    """Draw a building: the start room, a spine and 1-3 features of ``family`` along it."""
     b = Building()
     w = float(rng.choice([1.8, 2.0, 2.4]))
     yc = w / 2
-    kinds = [str(k) for k in rng.choice(KINDS, size=int(rng.integers(1, 4)), replace=False)]
+    kinds = [str(k) for k in rng.choice(family, size=int(rng.integers(1, 4)), replace=False)]
     b.kinds = kinds
     xs, x = [], 9.0
     for k in kinds:
         x += 0.0 if not xs else float(rng.uniform(7.5, 10.0))
         xs.append(x)
-        if k == "loop":
+        if k in ("loop", "ring_rooms"):
             x += float(rng.uniform(6.0, 9.0))
+        if k == "open_plan":
+            x += 7.0
     length = _r(x + rng.uniform(4.0, 8.0))
     b.rects.append((0.0, _r(yc - 2.4), 5.0, _r(yc + 2.4)))  # the start room
     b.rects.append((0.0, 0.0, length, w))
@@ -98,7 +110,7 @@ def building(rng: np.random.Generator) -> Building:
     marks: list[float] = []
     for xx, k in joints:
         marks.append(xx)
-        if k == "loop":
+        if k in ("loop", "ring_rooms"):
             marks.append(xx + _loop_width(rng, b, xx))
     end = b.node(length - 1.0, yc)
     spine_x = sorted(set([5.0, *marks, length - 1.0]))
@@ -139,6 +151,8 @@ def _feature(rng: np.random.Generator, b: Building, kind: str, x: float, w: floa
             loc = f"{name}{'n' if up > 0 else 's'}"
             b.locations[loc] = tip
             b.branch[loc] = f"{name}{'n' if up > 0 else 's'}"
+    elif kind in NEW_KINDS:
+        _new_feature(rng, b, kind, x, w, name)
     elif kind == "loop":
         width = b.__dict__["_loops"][x]
         x2 = x + width
@@ -172,6 +186,79 @@ def _feature(rng: np.random.Generator, b: Building, kind: str, x: float, w: floa
         b.link(centre, corner)
         b.locations[f"{name}"] = corner
         b.branch[f"{name}"] = name
+
+
+def _new_feature(rng: np.random.Generator, b: Building, kind: str, x: float, w: float,
+                 name: str) -> None:
+    """ring_rooms, deep_room and open_plan (see NEW_KINDS)."""
+    yc = w / 2
+    j = b.node(x, yc)
+    if kind == "ring_rooms":  # a loop whose top corridor has a room behind a door above it
+        width = b.__dict__["_loops"][x]
+        x2, h = x + width, _r(rng.uniform(6.0, 9.0))
+        top = w + h
+        b.rects.append((_r(x - w / 2), w, _r(x + w / 2), top))
+        b.rects.append((_r(x2 - w / 2), w, _r(x2 + w / 2), top))
+        b.rects.append((_r(x - w / 2), _r(top - w), _r(x2 + w / 2), top))
+        mid_x = _r((x + x2) / 2)
+        c1, c2, mid = b.node(x, top - w / 2), b.node(x2, top - w / 2), b.node(mid_x, top - w / 2)
+        b.link(j, c1)
+        b.link(c1, mid)
+        b.link(mid, c2)
+        b.link(c2, b.node(x2, yc))
+        rh = _r(rng.uniform(3.5, 5.0))
+        b.rects.append((_r(mid_x - 0.5), _r(top), _r(mid_x + 0.5), _r(top + 0.2)))
+        b.rects.append((_r(mid_x - 2.5), _r(top + 0.2), _r(mid_x + 2.5), _r(top + 0.2 + rh)))
+        centre = b.node(mid_x, _r(top + 0.2 + rh / 2))
+        corner = b.node(_r(mid_x + 1.5 * float(rng.choice([1, -1]))), _r(top + 0.2 + rh / 2))
+        b.link(mid, centre)
+        b.link(centre, corner)
+        b.locations[name] = corner
+        b.branch[name] = name
+    elif kind == "deep_room":  # a 12-18 m corridor ending at a door and a room
+        up = int(rng.choice([1, -1]))
+        h = _r(rng.uniform(12.0, 18.0))
+        y0, y1 = (w, w + h) if up > 0 else (-h, 0.0)
+        b.rects.append((_r(x - w / 2), y0, _r(x + w / 2), y1))
+        end = y1 if up > 0 else y0
+        rw, rh = 5.0, _r(rng.uniform(3.5, 5.0))
+        b.rects.append((_r(x - 0.5), _r(end if up > 0 else end - 0.2), _r(x + 0.5),
+                        _r(end + 0.2 if up > 0 else end)))
+        ry0 = end + 0.2 if up > 0 else end - 0.2 - rh
+        b.rects.append((_r(x - rw / 2), _r(ry0), _r(x + rw / 2), _r(ry0 + rh)))
+        tip = b.node(x, _r(end - up * 1.0))
+        centre = b.node(x, _r(ry0 + rh / 2))
+        corner = b.node(_r(x + 1.5 * float(rng.choice([1, -1]))), _r(ry0 + rh / 2))
+        b.link(j, tip)
+        b.link(tip, centre)
+        b.link(centre, corner)
+        b.locations[name] = corner
+        b.branch[name] = name
+    else:  # open_plan: a wide opening into a floor of desks and pillars
+        up = int(rng.choice([1, -1]))
+        fw, fh = _r(rng.uniform(10.0, 14.0)), _r(rng.uniform(8.0, 10.0))
+        x0 = _r(x - 1.0)
+        y0 = w if up > 0 else -fh
+        b.rects.append((x0, _r(y0), _r(x0 + fw), _r(y0 + fh)))
+        cy = _r(y0 + fh / 2)
+        far = _r(x0 + fw - 1.5)
+        centre, corner = b.node(x, cy), b.node(far, _r(cy + up * (fh / 2 - 1.5)))
+        knee = b.node(far, cy)
+        b.link(j, centre)
+        b.link(centre, knee)
+        b.link(knee, corner)
+        lines = shapely.LineString([(x, yc), (x, cy), (far, cy), b.nodes[corner]])
+        keep_out = lines.buffer(AISLE + 0.3)
+        for px in np.arange(x0 + 3.0, x0 + fw - 1.0, 3.0):
+            for py in np.arange(y0 + 2.0, y0 + fh - 1.0, 3.0):
+                if rng.uniform() < 0.5:
+                    r = (px - DESK[0] / 2, py - DESK[1] / 2, px + DESK[0] / 2, py + DESK[1] / 2)
+                else:
+                    r = (px - PILLAR / 2, py - PILLAR / 2, px + PILLAR / 2, py + PILLAR / 2)
+                if not shapely.box(*r).intersects(keep_out):
+                    b.holes.append(tuple(_r(v) for v in r))  # type: ignore[arg-type]
+        b.locations[name] = corner
+        b.branch[name] = name
 
 
 def tree_paths(b: Building, start: int, goals: list[int]) -> list[np.ndarray]:

@@ -24,6 +24,7 @@ from buildings import (  # noqa: E402
     A_TOTAL,
     CHANNEL,
     CONFIDENCE,
+    KINDS,
     MARGIN,
     MAX_MOBILE,
     WITNESS_EXTRA,
@@ -117,13 +118,18 @@ def _route_points(b: Building, seq: list[str]) -> list[tuple[np.ndarray, np.ndar
     return out
 
 
-def instance(seed: int, k: int, root: Path) -> tuple[Instance, Path, int]:
-    """Instance k of the suite with this seed, written under ``root``; and the redraws."""
+def instance(seed: int, k: int, root: Path, family: tuple[str, ...] = KINDS,
+             prefix: str = "b") -> tuple[Instance, Path, int]:
+    """Instance k of the suite with this seed, written under ``root``; and the redraws.
+
+    ``family``: the feature kinds buildings are drawn from (buildings.KINDS or NEW_KINDS);
+    every fifth instance of KINDS is a patrol, NEW_KINDS has goal tasks only.
+    """
     for attempt in range(40):
         rng = np.random.default_rng([seed, k, attempt])
-        b = building(rng)
-        got = _compose(rng, b, f"b{seed}-{k:02d}", k % PATROL_EVERY == PATROL_EVERY - 1,
-                       bool(k % 2), root)
+        b = building(rng, family)
+        patrol = family == KINDS and k % PATROL_EVERY == PATROL_EVERY - 1  # goal tasks only
+        got = _compose(rng, b, f"{prefix}{seed}-{k:02d}", patrol, bool(k % 2), root)
         if got is not None:
             return got[0], got[1], attempt
     raise RuntimeError(f"instance {k}: no feasible draw in 40 attempts")
@@ -171,7 +177,8 @@ def _compose(rng: np.random.Generator, b: Building, name: str, patrol: bool, gri
                 f[1 + n_sense + i] = q
             witness.append(f.tolist())
         inst = Instance(name, _mission(name, b, robots, flows, task),
-                        {"name": name, "free": [list(r) for r in b.rects], "locations": locs},
+                        {"name": name, "free": [list(r) for r in b.rects],
+                         "obstacles": [list(r) for r in b.holes], "locations": locs},
                         grid, witness, b.kinds)
         with tempfile.TemporaryDirectory() as tmp:
             if confirm(inst.write(Path(tmp)), witness) < MARGIN + WITNESS_EXTRA:

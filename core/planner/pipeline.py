@@ -79,7 +79,7 @@ class _Times:
 def plan_mission(mission: Mission, *, rng: np.random.Generator | None = None,
                  seed: int | None = None, time_limit: float | None = None,
                  algorithm: str | None = None, progress: ProgressFn | None = None,
-                 clock: Clock = time.monotonic) -> Plan:
+                 clock: Clock = time.monotonic, started: float | None = None) -> Plan:
     """Plan a mission's task: timed waypoints and routing for the whole team.
 
     Args:
@@ -91,6 +91,9 @@ def plan_mission(mission: Mission, *, rng: np.random.Generator | None = None,
         algorithm: ``rrtconnect`` or ``rrtstar`` (default: the mission's).
         progress: called now and then with a :class:`Progress` (at most every 0.1 s).
         clock: the time source, seconds (default :func:`time.monotonic`).
+        started: the clock's reading when the time limit began (default: now); the command
+            line passes the reading before the mission was loaded, so the time spent
+            building and cleaning the map counts against the limit.
 
     Returns:
         The plan.
@@ -116,7 +119,7 @@ def plan_mission(mission: Mission, *, rng: np.random.Generator | None = None,
     if algo not in ALGORITHMS:
         raise MissionError(mission.source, "planner.algorithm",
                            f"unknown algorithm {algo!r}; expected one of {', '.join(ALGORITHMS)}")
-    budget = Budget(limit, clock)
+    budget = Budget(limit, clock, start=started)
     validity = Validity(mission)
     last = [-math.inf]
 
