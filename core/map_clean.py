@@ -10,9 +10,10 @@ the cleaned free space lies inside the raw one:
    least that wide (a door at robot width) stays;
 2. islands and specks: 4-connected free components smaller than ``min_area`` are dropped
    (a robot's disc does not fit in them);
-3. polygon: the free cells, eroded by one cell, are united row run by row run and
-   simplified with tolerance ``simplify`` (at most one cell): the Douglas-Peucker line stays
-   within the tolerance of the eroded cells, so the polygon stays inside the cleaned cells.
+3. polygon: the free cells, eroded by one cell, are united row run by row run, simplified
+   with tolerance ``simplify`` (at most one cell) and intersected with the exact polygon of
+   the cleaned cells, so the polygon lies inside them (:func:`cells_polygon`); passages lose
+   about one cell on each side.
 
 Occupied specks inside free space are kept: they may be real obstacles (a chair's leg), and
 filling them would put free space where the raw map has none.
@@ -130,12 +131,34 @@ def cells_polygon(free: BoolGrid, resolution: float, origin: tuple[float, float]
     """The free cells as a (multi)polygon in world coordinates, inside the cells' union.
 
     Row 0 is the top of the map. With ``simplify`` > 0 the cells are first eroded by one
-    cell (8-neighbourhood), so the simplified polygon (within ``simplify`` <= one cell of the
-    eroded cells) stays inside the given cells. Rows are united ``ROW_CHUNK`` at a time, then
-    the strips, so no single union is long. Cost: O(R log R) for R runs of free cells.
+    cell (8-neighbourhood) and the polygon of those is simplified (within ``simplify`` <= one
+    cell of the eroded cells, so inside the given cells but for rare slivers at corners),
+    then intersected with the exact polygon of the given cells: it lies inside them. Rows are
+    united ``ROW_CHUNK`` at a time, then the strips, so no single union is long. Cost:
+    O(R log R) for R runs of free cells.
     """
     tol = min(max(float(simplify), 0.0), resolution)
-    cells = ndimage.binary_erosion(free, structure=np.ones((3, 3), bool)) if tol > 0 else free
+    space = _runs_union(free)
+    if tol > 0 and not space.is_empty:
+        inner = _runs_union(ndimage.binary_erosion(free, structure=np.ones((3, 3), bool)))
+        simple = shapely.simplify(inner, tol / resolution, preserve_topology=True)
+        # the topology-preserving simplifier can cut a corner by a sliver more than the
+        # tolerance; the intersection with the exact cells removes it (rarely adds vertices)
+        shapely.prepare(space)
+        parts = shapely.get_parts(simple)
+        inside = shapely.covers(space, parts)
+        fixed = [shapely.intersection(g, space) for g in parts[~inside]]
+        space = shapely.union_all([*parts[inside], *fixed]) if len(fixed) else simple
+    space = shapely.transform(space, lambda xy: xy * resolution + np.asarray(origin))
+    space = shapely.make_valid(space)
+    polys = [g for g in shapely.get_parts(space) if isinstance(g, Polygon) and g.area > 0]
+    if len(polys) == 1:
+        return polys[0]
+    return MultiPolygon(polys) if polys else Polygon()
+
+
+def _runs_union(cells: BoolGrid) -> BaseGeometry:
+    """The union of the cells (cell units, row 0 at the top), ROW_CHUNK rows per union."""
     height = cells.shape[0]
     strips: list[BaseGeometry] = []
     for top in range(0, height, ROW_CHUNK):
@@ -147,17 +170,7 @@ def cells_polygon(free: BoolGrid, resolution: float, origin: tuple[float, float]
             boxes.extend(box(s, y0, e, y0 + 1) for s, e in zip(edges[::2], edges[1::2], strict=True))
         if boxes:
             strips.append(shapely.union_all(boxes))
-    if not strips:
-        return Polygon()
-    space = _union_tree(strips)
-    if tol > 0:
-        space = shapely.simplify(space, tol / resolution, preserve_topology=True)
-    space = shapely.transform(space, lambda xy: xy * resolution + np.asarray(origin))
-    space = shapely.make_valid(space)
-    if not isinstance(space, Polygon | MultiPolygon):
-        polys = [g for g in shapely.get_parts(space) if isinstance(g, Polygon)]
-        space = MultiPolygon(polys) if polys else Polygon()
-    return space
+    return _union_tree(strips) if strips else Polygon()
 
 
 def _union_tree(parts: list[BaseGeometry]) -> BaseGeometry:
