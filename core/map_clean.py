@@ -10,10 +10,12 @@ the cleaned free space lies inside the raw one:
    least that wide (a door at robot width) stays;
 2. islands and specks: 4-connected free components smaller than ``min_area`` are dropped
    (a robot's disc does not fit in them);
-3. polygon: the free cells, eroded by one cell, are united row run by row run, simplified
-   with tolerance ``simplify`` (at most one cell) and intersected with the exact polygon of
-   the cleaned cells, so the polygon lies inside them (:func:`cells_polygon`); passages lose
-   about one cell on each side.
+3. polygon: the free cells are united row run by row run, collinear vertices merged: the
+   exact cells, so the polygon lies inside them. With ``simplify`` > 0 (at most one cell)
+   the cells are eroded by one cell first, the polygon simplified with that tolerance and
+   cut back to the exact cells (:func:`cells_polygon`): about a third of the vertices on a
+   ragged 0.1 m map, but every passage one cell narrower on each side, which closes real
+   doors on such maps; so the default is 0 (docs/maps.md).
 
 Occupied specks inside free space are kept: they may be real obstacles (a chair's leg), and
 filling them would put free space where the raw map has none.
@@ -44,13 +46,14 @@ class CleanSettings:
         enabled: clean at all (False: the raw free cells, polygon at cell precision).
         sliver_width: m; free parts narrower than this are removed (0: none).
         min_area: m^2; free components smaller than this are dropped.
-        simplify: m; tolerance of the polygon's simplification (at most one cell).
+        simplify: m; tolerance of the polygon's simplification (at most one cell; 0: the
+            exact cells with collinear vertices merged).
     """
 
     enabled: bool = True
     sliver_width: float = 0.3
     min_area: float = 0.2
-    simplify: float | None = None  # default: the map's resolution
+    simplify: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,7 @@ def cells_polygon(free: BoolGrid, resolution: float, origin: tuple[float, float]
     O(R log R) for R runs of free cells.
     """
     tol = min(max(float(simplify), 0.0), resolution)
-    space = _runs_union(free)
+    space = shapely.simplify(_runs_union(free), 0.0)  # collinear vertices merged
     if tol > 0 and not space.is_empty:
         inner = _runs_union(ndimage.binary_erosion(free, structure=np.ones((3, 3), bool)))
         simple = shapely.simplify(inner, tol / resolution, preserve_topology=True)

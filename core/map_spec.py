@@ -56,10 +56,10 @@ class CleanSpec(_Strict):
         default=0.2, ge=0.0, le=1.0e4,
         description="m^2; free components smaller than this are dropped (islands, specks)."
     )
-    simplify: float | None = Field(
-        default=None, ge=0.0, le=100.0,
-        description="m; simplification tolerance of the free polygon (default and at most: "
-        "the resolution).",
+    simplify: float = Field(
+        default=0.0, ge=0.0, le=100.0,
+        description="m; simplification tolerance of the free polygon, at most the resolution "
+        "(0: the exact cells; > 0 erodes one cell first, see docs/maps.md).",
     )
 
 

@@ -212,9 +212,7 @@ def map_from_grid(
             f"cleaning, at most {MAX_FREE_RUNS} (is the image noise? raise clean.sliver_width "
             f"or downsample it)"
         )
-    tol = 0.0
-    if settings.enabled:
-        tol = resolution if settings.simplify is None else min(settings.simplify, resolution)
+    tol = min(settings.simplify, resolution) if settings.enabled else 0.0
     space = cells_polygon(cleaned, resolution, origin, tol)
     report = CleanReport(**{**report.__dict__, "polygon_vertices": int(shapely.get_num_coordinates(space))})
     grid = MapGrid(raw, cleaned, resolution, (float(origin[0]), float(origin[1])), report)

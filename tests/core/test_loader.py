@@ -115,11 +115,11 @@ def test_grid_map_semantics(tmp_path):
         "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
     )
     the_map, _ = load_map(tmp_path / "g.yaml")
-    # cleaned (docs/maps.md): the simplified polygon keeps one cell off the cells' edges
-    assert the_map.bounds == pytest.approx((-0.9, 5.1, 2.9, 6.9))
-    (tmp_path / "r.yaml").write_text((tmp_path / "g.yaml").read_text() + "clean: {enabled: false}\n")
-    exact, _ = load_map(tmp_path / "r.yaml")
-    assert exact.bounds == pytest.approx((-1.0, 5.0, 3.0, 7.0))
+    assert the_map.bounds == pytest.approx((-1.0, 5.0, 3.0, 7.0))
+    # simplified (docs/maps.md): the polygon keeps one cell off the cells' edges
+    (tmp_path / "r.yaml").write_text((tmp_path / "g.yaml").read_text() + "clean: {simplify: 0.1}\n")
+    simple, _ = load_map(tmp_path / "r.yaml")
+    assert simple.bounds == pytest.approx((-0.9, 5.1, 2.9, 6.9))
     xy = np.array([[0.0, 6.0], [1.1, 6.0], [-0.8, 6.8], [-0.8, 5.2]])
     assert the_map.discs_free(xy, 0.0).tolist() == [True, False, False, True]
     # negate flips the meaning of the grey levels

@@ -55,11 +55,10 @@ def test_an_island_is_dropped_and_counted():
 def test_a_door_at_robot_width_stays_open():
     free = _room()
     free[:, 40] = False  # a wall across the room
-    # a 0.6 m door: the polygon keeps one cell off each side (0.5 m), a 0.46 m disc passes
-    free[26:38, 40] = True
+    free[30:40, 40] = True  # a 0.5 m door: a 0.46 m disc passes it
     cleaned, _ = clean_free(free, RES, CleanSettings())
-    assert cleaned[26:38, 40].all()
-    poly = cells_polygon(cleaned, RES, (0.0, 0.0), RES)
+    assert cleaned[30:40, 40].all()
+    poly = cells_polygon(cleaned, RES, (0.0, 0.0), 0.0)
     west, east = shapely.Point(1.0, 1.5), shapely.Point(3.0, 1.5)
     part = [g for g in shapely.get_parts(poly) if g.covers(west)]
     assert len(part) == 1 and part[0].covers(east)  # one component through the door
@@ -87,9 +86,10 @@ def test_cleaned_free_space_lies_inside_the_raw_one(seed, sliver, area):
     cleaned, report = clean_free(free, RES, CleanSettings(sliver_width=sliver, min_area=area))
     assert not (cleaned & ~free).any()
     assert report.cells == int(cleaned.sum())
-    poly = cells_polygon(cleaned, RES, (0.0, 0.0), RES)
     raw = _cells(free)
-    assert poly.is_empty or raw.buffer(1e-9).covers(poly)
+    for tol in (0.0, RES):
+        poly = cells_polygon(cleaned, RES, (0.0, 0.0), tol)
+        assert poly.is_empty or raw.buffer(1e-9).covers(poly)
 
 
 def test_the_simplified_polygon_stays_inside_a_ragged_wall():
@@ -98,9 +98,12 @@ def test_the_simplified_polygon_stays_inside_a_ragged_wall():
     edge = rng.integers(0, 3, size=80)  # a wall with 0-2 cell teeth
     for c, e in enumerate(edge):
         free[1:1 + e, c] = False
+    exact = cells_polygon(free, RES, (0.0, 0.0), 0.0)
+    assert exact.equals(_cells(free))
     poly = cells_polygon(free, RES, (0.0, 0.0), RES)
     assert _cells(free).buffer(1e-9).covers(poly)
-    assert shapely.get_num_coordinates(poly) < 2 * 80  # simplified: fewer than the teeth
+    # simplified: fewer vertices than the exact cells' polygon
+    assert shapely.get_num_coordinates(poly) < shapely.get_num_coordinates(exact) / 2
 
 
 def test_a_map_keeps_the_grid_and_the_report():

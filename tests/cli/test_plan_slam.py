@@ -1,0 +1,130 @@
+"""Planning on SLAM-like maps: the time limit in the goal search, SIGTERM while planning."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from commsnav.core.errors import InfeasibleError
+from commsnav.core.mission.loader import load_mission
+from commsnav.core.planner import routes
+from commsnav.core.planner.budget import Budget
+from commsnav.core.planner.goal import find_goal_formations
+from commsnav.core.planner.validity import Validity
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def comb_mission(root: Path, relays: int = 4, length: float = 50.0) -> Path:
+    """A ragged SLAM-like grid (0.05 m/px): a 2 m corridor with a tooth of free space every
+    0.2 m along both walls (thousands of reflex vertices) and a goal ``length`` m away,
+    far beyond what ``relays`` relays can carry: the goal search runs until its deadline."""
+    res = 0.05
+    w, h = int((length + 6) / res), int(6 / res)
+    img = np.full((h, w), 205, np.uint8)
+    img[40:80, 20:-20] = 254  # the corridor, y = 1..3 m
+    for c in range(24, w - 24, 4):
+        img[38:40, c] = 254  # teeth above and below: 1-2 cells of ragged wall
+        img[80:82, c + 2] = 254
+    Image.fromarray(img).save(root / "comb.png")
+    (root / "comb.yaml").write_text(yaml.safe_dump({
+        "image": "comb.png", "resolution": res, "origin": [0.0, 0.0, 0.0], "negate": 0,
+        "occupied_thresh": 0.65, "free_thresh": 0.196,
+        "clean": {"sliver_width": 0.0, "min_area": 0.0}, "locations": {"far": [length, 3.0]}}))
+    robots = [{"id": "ap", "role": "access_point", "start": [1.5, 3.0]},
+              {"id": "scout", "role": "sensing", "start": [2.7, 3.0], "radius": 0.23}]
+    robots += [{"id": f"relay{k}", "role": "support", "start": [2.7 + 1.2 * k, 3.0],
+                "radius": 0.23} for k in range(1, relays + 1)]
+    path = root / "comb-mission.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "comb", "map": "comb.yaml", "robots": robots,
+        "flows": [{"source": "scout", "destination": "ap", "a_min": 0.9}],
+        "task": {"goals": [{"robot": "scout", "at": "far"}]},
+        "channel": {"model": "fink", "l0_dbm": -43.0, "variance": "saturating"},
+        "planner": {"margin": 0.05}}, sort_keys=False))
+    return path
+
+
+class _Ticks:
+    """A clock that advances 0.01 s with every formation evaluated (a fake routing cost)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+    def tick(self) -> None:
+        self.t += 0.01
+
+
+def test_the_goal_search_stops_at_its_deadline_and_says_so(tmp_path):
+    mission = load_mission(comb_mission(tmp_path))
+    v = Validity(mission)
+    regions = routes.robot_regions(mission.map, mission.starts, mission.mobile, v.radius)
+    clock = _Ticks()
+    budget = Budget(2.0, clock)
+    with pytest.raises(InfeasibleError) as err:
+        find_goal_formations(v, regions, budget, on_eval=clock.tick)
+    assert "search cut short by the time limit" in str(err.value)
+    assert "goal" in budget.hits
+    assert clock.t <= budget.deadline + 1.0  # at most 100 evaluations after the deadline
+
+
+def test_plan_on_a_slow_map_exits_3_within_the_time_limit(tmp_path):
+    path = comb_mission(tmp_path)
+    cmd = [sys.executable, "-m", "commsnav.cli.app"]
+    t0 = time.monotonic()
+    check = subprocess.run([*cmd, "validate", str(path)], capture_output=True, text=True)
+    start_up = time.monotonic() - t0  # interpreter, imports and loading the map
+    assert check.returncode in (0, 3), check.stderr
+    t0 = time.monotonic()
+    run = subprocess.run([*cmd, "plan", str(path), "-o", str(tmp_path / "p.json"),
+                          "--time-limit", "3"], capture_output=True, text=True)
+    elapsed = time.monotonic() - t0
+    assert run.returncode == 3, run.stderr
+    assert "scout" in run.stderr and "Traceback" not in run.stderr
+    assert elapsed < start_up + 3.0 + 1.0 + 3.0  # the limit, a second, and slack for load
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_sigterm_while_planning_a_large_map_exits_143_within_two_seconds(tmp_path):
+    mission = ROOT / "bench" / "maps" / "real" / "willow-north.yaml"
+    proc = subprocess.Popen([sys.executable, "-m", "commsnav.cli.app", "plan", str(mission),
+                             "-o", str(tmp_path / "p.json"), "--time-limit", "120"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        # past the imports and the map (about 3 s of CPU): inside the planner's stages
+        deadline = time.monotonic() + 120
+        while _cpu_seconds(proc.pid) < 6.0 and proc.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        assert proc.poll() is None, "planning ended before the signal"
+        before = _cpu_seconds(proc.pid)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, status, usage = os.wait4(proc.pid, 0)
+        waited = time.monotonic() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    finally:
+        if proc.returncode is None and proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    assert proc.returncode == 143, err
+    # the machine may be shared: the process's own CPU time after the signal is the measure
+    # (under a second of work), the wall time only a sanity bound
+    assert usage.ru_utime + usage.ru_stime - before < 1.0
+    assert waited < 10.0, waited
