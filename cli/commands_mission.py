@@ -60,6 +60,8 @@ def summary(mission: Mission) -> dict[str, Any]:
         "channel": spec.channel.model_dump(),
         "start_links": {"ids": list(mission.ids), "mean": mean, "std": np.sqrt(var)},
     }
+    if mission.map.grid is not None:  # what cleaning the occupancy grid removed (docs/maps.md)
+        out["map"]["cleaning"] = mission.map.grid.report.as_dict()
     try:
         from commsnav.cli.routing_view import start_routing
     except ModuleNotFoundError:
@@ -98,6 +100,14 @@ def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
         f"map {m['name']}: {m['size_m'][0]:.1f} x {m['size_m'][1]:.1f} m, "
         f"{m['free_area_m2']:.1f} m^2 free, locations: {', '.join(m['locations']) or '-'}"
     )
+    if "cleaning" in m:
+        c = m["cleaning"]
+        console.print(
+            f"cleaning: {c['raw_free_m2']:.1f} m^2 free in the image; removed "
+            f"{c['slivers_removed_m2']:.2f} m^2 of slivers and {c['islands_removed_m2']:.2f} m^2 "
+            f"in {c['islands_removed']} islands; {c['components_kept']} components kept, "
+            f"polygon of {c['polygon_vertices']} vertices"
+        )
     robots = Table(title="robots", title_justify="left")
     for col in ("id", "role", "start", "static", "radius", "max speed"):
         robots.add_column(col)
@@ -142,6 +152,13 @@ def show(
     safewrite.check_target(output)
     loaded = load_mission(mission)
     fig, ax = draw.new_figure(loaded.map)
+    if loaded.map.grid is not None:  # raw and cleaned side by side
+        import matplotlib.pyplot as plt
+
+        width, height = fig.get_size_inches()
+        plt.close(fig)
+        fig, (raw_ax, ax) = plt.subplots(1, 2, figsize=(2 * width, height))
+        _draw_raw(raw_ax, loaded)
     draw.draw_map(ax, loaded.map)
     mean, _ = loaded.channel().matrices(loaded.starts)
     lc = draw.draw_links(ax, loaded.starts, mean)
@@ -163,6 +180,22 @@ def show(
     ax.set_title(f"{loaded.spec.name}: start formation and task")
     draw.save(fig, output)
     console.print(f"wrote {output}")
+
+
+def _draw_raw(ax: Any, mission: Mission) -> None:
+    """The raw occupancy grid: free white, the rest grey, what cleaning removed in red."""
+    grid = mission.map.grid
+    assert grid is not None
+    img = np.where(grid.raw[..., None], [1.0, 1.0, 1.0], [0.74, 0.74, 0.74])
+    img[grid.raw & ~grid.cleaned] = [0.84, 0.15, 0.16]
+    ax.imshow(img, extent=grid.extent, origin="upper", interpolation="nearest")
+    xmin, ymin, xmax, ymax = mission.map.bounds
+    ax.set_xlim(xmin - 1, xmax + 1)
+    ax.set_ylim(ymin - 1, ymax + 1)
+    ax.set_aspect("equal")
+    r = grid.report.as_dict()
+    ax.set_title(f"raw grid; red: removed by cleaning ({r['slivers_removed_m2']:.1f} m^2 "
+                 f"slivers, {r['islands_removed']} islands)", fontsize=9)
 
 
 def schema(

@@ -307,11 +307,30 @@ def _ribbon(region: BaseGeometry, centres: FloatArray) -> Chart:
 
 def _ray_reach(region: BaseGeometry, origins: FloatArray, dirs: FloatArray, far: float
                ) -> FloatArray:
-    """Distance from each origin along its direction to where it leaves the region."""
-    rays = shapely.linestrings(np.stack([origins, origins + far * dirs], axis=1))
-    cut = shapely.intersection(region.boundary, rays)
-    pts, index = shapely.get_coordinates(cut, return_index=True)
+    """Distance from each origin along its unit direction to the region's boundary.
+
+    The boundary's edges in an STRtree; each ray is intersected with the edges it meets
+    (O(K log E) for K rays and E edges, instead of one overlay of the whole boundary).
+    """
+    rings = shapely.get_rings(shapely.get_parts(region))
+    coords, ring = shapely.get_coordinates(rings, return_index=True)
+    same = ring[:-1] == ring[1:]
+    q, e = coords[:-1][same], coords[1:][same] - coords[:-1][same]
     out = np.full(len(origins), np.inf)
-    np.minimum.at(out, index, np.linalg.norm(pts - origins[index], axis=1))
+    if len(q) == 0:
+        return np.zeros(len(origins))
+    tree = shapely.STRtree(shapely.linestrings(np.stack([q, q + e], axis=1)))
+    rays = shapely.linestrings(np.stack([origins, origins + far * dirs], axis=1))
+    ri, ei = tree.query(rays, predicate="intersects")
+    p, d, qq, ee = origins[ri], dirs[ri], q[ei], e[ei]
+    w = qq - p
+    den = d[:, 0] * ee[:, 1] - d[:, 1] * ee[:, 0]
+    par = np.abs(den) < 1e-12
+    t = np.where(par, 0.0, (w[:, 0] * ee[:, 1] - w[:, 1] * ee[:, 0]) / np.where(par, 1.0, den))
+    if par.any():  # collinear: the nearer end of the edge along the ray
+        t0 = np.einsum("ij,ij->i", w[par], d[par])
+        t1 = np.einsum("ij,ij->i", w[par] + ee[par], d[par])
+        t[par] = np.maximum(np.minimum(t0, t1), 0.0)
+    np.minimum.at(out, ri, np.maximum(t, 0.0))
     out[~np.isfinite(out)] = 0.0
     return np.asarray(np.maximum(out - 1e-6, 0.0), dtype=np.float64)

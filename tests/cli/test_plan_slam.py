@@ -128,3 +128,22 @@ def test_sigterm_while_planning_a_large_map_exits_143_within_two_seconds(tmp_pat
     # (under a second of work), the wall time only a sanity bound
     assert usage.ru_utime + usage.ru_stime - before < 1.0
     assert waited < 10.0, waited
+
+
+def test_validate_reports_what_cleaning_removed_and_show_draws_both(run_cli, tmp_path):
+    import json
+
+    mission = str(ROOT / "bench" / "maps" / "real" / "depot-east.yaml")
+    result = run_cli("validate", mission, "--json")
+    assert result.code == 0, result.err
+    cleaning = json.loads(result.out)["map"]["cleaning"]
+    assert cleaning["slivers_removed_m2"] > 0 and cleaning["islands_removed"] > 0
+    assert cleaning["free_m2"] < cleaning["raw_free_m2"]
+    text = run_cli("validate", mission)
+    assert "cleaning:" in text.out and "islands" in text.out
+    png = tmp_path / "show.png"
+    assert run_cli("show", mission, "-o", str(png)).code == 0
+    img = np.asarray(Image.open(png).convert("RGB"), dtype=int)
+    assert img.shape[1] > 1.8 * img.shape[0]  # two panels side by side
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    assert red.sum() > 100  # the cells cleaning removed, drawn in red
