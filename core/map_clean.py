@@ -20,7 +20,8 @@ the cleaned free space lies inside the raw one:
 Occupied specks inside free space are kept: they may be real obstacles (a chair's leg), and
 filling them would put free space where the raw map has none.
 
-The morphology is scipy.ndimage's (a dependency already; see docs/maps.md).
+The morphology is scipy.ndimage's (a dependency already; see docs/maps.md), imported when
+a grid is cleaned.
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import shapely
-from scipy import ndimage
 from shapely.geometry import MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
@@ -104,6 +104,8 @@ def clean_free(free: BoolGrid, resolution: float, settings: CleanSettings
 
     Cost: O(H W k^2) for the opening with a disc of k cells across, O(H W) for the labels.
     """
+    from scipy import ndimage  # here, not at the top: loading a polygon map needs no scipy
+
     raw = np.asarray(free, dtype=bool)
     out = raw
     if settings.enabled and settings.sliver_width > resolution:
@@ -140,6 +142,8 @@ def cells_polygon(free: BoolGrid, resolution: float, origin: tuple[float, float]
     united ``ROW_CHUNK`` at a time, then the strips, so no single union is long. Cost:
     O(R log R) for R runs of free cells.
     """
+    from scipy import ndimage
+
     tol = min(max(float(simplify), 0.0), resolution)
     space = shapely.simplify(_runs_union(free), 0.0)  # collinear vertices merged
     if tol > 0 and not space.is_empty:
