@@ -246,6 +246,11 @@ def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
             )
         except ValueError as exc:
             raise MissionError(path, "", str(exc)) from None
+    if the_map.free.is_empty and the_map.grid is not None and the_map.grid.report.raw_cells:
+        raise MissionError(path, "clean", (
+            f"no free space is left after cleaning: the image's "
+            f"{the_map.grid.report.as_dict()['raw_free_m2']:.2f} m^2 of free cells are all "
+            "narrower than clean.sliver_width or in components smaller than clean.min_area"))
     if the_map.free.is_empty:
         raise MissionError(path, "", "the map has no free space")
     for name, point in the_map.locations.items():

@@ -189,7 +189,10 @@ def test_noise_image_is_refused_quickly(run_cli, tmp_path):
     noise = (np.random.default_rng(0).random((600, 600)) < 0.5).astype(np.uint8) * 255
     Image.fromarray(noise).save(tmp_path / "noise.png")
     path, _ = _grid(tmp_path, image=str(tmp_path / "noise.png"), locations={})
-    _bad(run_cli, path, "image", "too fragmented")
+    _bad(run_cli, path, "clean", "no free space is left after cleaning")  # all specks
+    raw, _ = _grid(tmp_path, image=str(tmp_path / "noise.png"), locations={},
+                   clean={"enabled": False})
+    _bad(run_cli, raw, "image", "too fragmented")
 
 
 @pytest.mark.parametrize("value", [float("inf"), float("nan"), 0.0, 1e9])
