@@ -147,3 +147,42 @@ def test_validate_reports_what_cleaning_removed_and_show_draws_both(run_cli, tmp
     assert img.shape[1] > 1.8 * img.shape[0]  # two panels side by side
     red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
     assert red.sum() > 100  # the cells cleaning removed, drawn in red
+
+
+def test_a_plan_on_the_cleaned_map_is_valid_on_the_raw_grid(tmp_path):
+    from commsnav.core.mission.loader import load_map
+    from commsnav.core.planner import plan_mission
+
+    res = 0.05
+    rng = np.random.default_rng(5)
+    img = np.full((80, 300), 205, np.uint8)  # 15 x 4 m
+    img[20:60, 10:290] = 254  # a 2 m corridor
+    for c in range(10, 290):  # ragged walls: 0-2 cells of teeth, specks of free beyond
+        img[20:20 + rng.integers(0, 3), c] = 0
+        img[60 - rng.integers(0, 3):60, c] = 0
+    img[5:20, 150:152] = 254  # a laser-ray sliver through the wall into the unknown
+    img[rng.integers(0, 80, 40), rng.integers(0, 300, 40)] = 254  # free specks
+    Image.fromarray(img).save(tmp_path / "slam.png")
+    grid = {"image": "slam.png", "resolution": res, "origin": [0.0, 0.0, 0.0], "negate": 0,
+            "occupied_thresh": 0.65, "free_thresh": 0.196, "locations": {"far": [12.0, 2.0]}}
+    (tmp_path / "slam.yaml").write_text(yaml.safe_dump(grid))
+    (tmp_path / "raw.yaml").write_text(yaml.safe_dump({**grid, "clean": {"enabled": False}}))
+    robots = [{"id": "ap", "role": "access_point", "start": [1.0, 2.0]},
+              {"id": "scout", "role": "sensing", "start": [2.2, 2.0], "radius": 0.23},
+              {"id": "relay", "role": "support", "start": [3.4, 2.0], "radius": 0.23}]
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "slam", "map": "slam.yaml", "robots": robots,
+        "flows": [{"source": "scout", "destination": "ap", "a_min": 0.3}],
+        "task": {"goals": [{"robot": "scout", "at": "far"}]},
+        "channel": {"model": "fink", "l0_dbm": -43.0, "variance": "saturating"}}))
+    mission = load_mission(path)
+    assert mission.map.grid is not None and mission.map.grid.report.sliver_cells > 0
+    plan = plan_mission(mission, seed=0)
+    raw, _ = load_map(tmp_path / "raw.yaml")
+    forms = plan.formations_array()
+    radius = 0.23
+    for i in (1, 2):  # every waypoint and every move between them, on the raw grid's free space
+        assert raw.discs_free(forms[:, i], radius).all()
+        for a, b in zip(forms[:-1, i], forms[1:, i], strict=True):
+            assert raw.segment_free(a, b, radius)
