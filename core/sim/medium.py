@@ -217,11 +217,11 @@ class SharedMedium(FlowLedger, Radios):
         if arrivals is None:
             return
         slot_time = self.config.slot_time
-        for s in arrivals.any(axis=1).nonzero()[0].tolist():
+        for s in np.flatnonzero(arrivals.any(axis=1)).tolist():
             t = min(start + s * slot_time, until)
             self._run(t)
             self._admit(arrivals[s], np.asarray(self._alive, dtype=np.bool_))
-            for f in arrivals[s].nonzero()[0].tolist():
+            for f in np.flatnonzero(arrivals[s]).tolist():
                 i = self._sources[f]
                 if self._state[i] == IDLE and self._alive[i] and self._table[i][f] is not None:
                     self._serve(i, t)
