@@ -18,7 +18,6 @@ from rich.markup import escape
 from commsnav.cli import interrupts
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
 from commsnav.runlog import safewrite
-from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
 _WIDTH = None if sys.stdout.isatty() else 150
@@ -118,6 +117,8 @@ def write_text(path: Path, text: str) -> None:
 
 def write_json(path: Path, value: Any) -> None:
     """Replace a file whole with a value as indented JSON."""
+    from commsnav.runlog.files import to_jsonable  # numpy: not for commands that print no JSON
+
     write_text(path, json.dumps(to_jsonable(value), indent=2) + "\n")
 
 
@@ -130,4 +131,6 @@ def check_finite(value: float | None) -> float | None:
 
 def print_json(value: Any) -> None:
     """Print a value as JSON on stdout (nothing else goes to stdout with --json)."""
+    from commsnav.runlog.files import to_jsonable
+
     typer.echo(json.dumps(to_jsonable(value), indent=2))

@@ -54,3 +54,14 @@ def drive_team(team, starts, rounds, *, seed=0, dt=0.1, failed=None, fail_at=0, 
         outputs.append(out)
         x = x + dt * np.where(alive[:, None], out.velocity, 0.0)
     return outputs, x
+
+
+def imported_modules(importtime_stderr):
+    """The modules a process run with ``python -X importtime`` imported (parsed from its stderr)."""
+    names = set()
+    for line in importtime_stderr.splitlines():
+        if line.startswith("import time:") and line.count("|") == 2:
+            name = line.rsplit("|", 1)[1].strip()
+            if name != "package":  # the header line
+                names.add(name)
+    return names

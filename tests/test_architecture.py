@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import ast
 import inspect
+import os
 import re
+import signal
 import subprocess
 import sys
 
@@ -12,7 +14,7 @@ from pydantic import BaseModel
 
 from commsnav.core.mission import spec as mission_spec
 from commsnav.core.mission import world_spec
-from helpers import ROOT
+from helpers import ROOT, imported_modules
 
 # which commsnav packages each layer may import (docs/architecture.md, "Import rules")
 ALLOWED = {
@@ -97,3 +99,55 @@ def test_every_mission_field_is_read_by_core():
                 unread.append(f"{model.__name__}.{name}")
     assert set(unread) <= set(UNREAD), f"read nowhere in core: {sorted(set(unread) - set(UNREAD))}"
     assert set(UNREAD) <= set(unread), f"now read, drop from UNREAD: {sorted(set(UNREAD) - set(unread))}"
+
+
+# what a robot's onboard process (commsnav deploy MISSION --robot ID) may not load: the
+# planner's search, the routing solver, the simulator, plotting and cluster libraries
+ROBOT_FORBIDDEN = ("ompl", "clarabel", "cvxpy", "matplotlib", "dask", "distributed", "scipy.stats",
+                   "commsnav.core.routing.solver", "commsnav.core.planner", "commsnav.core.sim",
+                   "commsnav.cli.commands_plan", "commsnav.cli.commands_simulate")
+# ... except what it reads or shares: a plan file (the Plan model and its check against the
+# mission), and the packet-slot arithmetic its flow traffic shares with the simulated medium
+ROBOT_ALLOWED = {"commsnav.core.planner", "commsnav.core.planner.plan", "commsnav.core.planner.plan_check",
+                 "commsnav.core.planner.budget", "commsnav.core.sim", "commsnav.core.sim.network"}
+
+
+def test_the_robot_process_loads_no_planner_no_solver_no_simulator(tmp_path):
+    """A mobile robot's real process on emulated devices, traced until it waits for the base."""
+    from commsnav.drivers.keyfile import new_key
+    from commsnav.drivers.testbed import Air, EmulatedRoboClaw, EmulatedXBee
+
+    key = tmp_path / "mission.key"
+    new_key(key)
+    xbee = EmulatedXBee(Air(), 0x0013A20041000005, "sensing").start()
+    motors = EmulatedRoboClaw().start()
+    code = "from commsnav.cli.app import main; main()"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    trace = (tmp_path / "stderr").open("w+")  # a file, not a pipe: nobody drains it while we wait
+    proc = subprocess.Popen(
+        [sys.executable, "-X", "importtime", "-c", code, "deploy", "levine-corner", "--robot", "sensing",
+         "--radio", xbee.port, "--motors", motors.port, "--key", str(key), "-o", str(tmp_path / "run")],
+        stdout=subprocess.PIPE, stderr=trace, text=True, cwd=ROOT, env=env,
+    )
+    try:
+        seen = []
+        for line in proc.stdout:  # ends at the process's exit if it never waits
+            seen.append(line)
+            if "waiting for the base" in line:
+                break
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        xbee.stop()
+        motors.stop()
+    trace.seek(0)
+    err = trace.read()
+    trace.close()
+    assert any("waiting for the base" in line for line in seen), "".join(seen) + out + err[-3000:]
+    modules = imported_modules(err)
+    assert "commsnav.deploy.agent" in modules and "commsnav.core.control.controller" in modules
+    loaded = sorted(m for m in modules - ROBOT_ALLOWED for bad in ROBOT_FORBIDDEN
+                    if m == bad or m.startswith(bad + "."))
+    assert loaded == [], f"the robot process imports {loaded}"

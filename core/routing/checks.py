@@ -21,7 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
 
 from commsnav.core.arrays import BoolArray, FloatArray
 from commsnav.core.routing.spec import RoutingSpec
@@ -67,7 +66,7 @@ class CheckStructure:
             slack_cap: the cap on s of the SOCP; margins above it are never certified.
         """
         self.spec = spec
-        self.z = float(norm.ppf(spec.confidence))
+        self.z = spec.z
         self.slack_cap = slack_cap
         kk = len(spec.flows)  # all sets of flows up to 4 flows, else singles and all
         sizes = range(1, kk + 1) if kk <= 4 else (1, kk)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-from scipy.stats import norm
+from scipy.special import ndtri
 
 from commsnav.core.arrays import FloatArray
 
@@ -102,8 +102,8 @@ class RoutingSpec:
 
     @property
     def z(self) -> float:
-        """The z = Phi^-1(confidence) of eq. 5, in standard deviations."""
-        return float(norm.ppf(self.confidence))
+        """The z = Phi^-1(confidence) of eq. 5, in standard deviations (the normal quantile)."""
+        return float(ndtri(self.confidence))
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,10 @@
 
 import pytest
 
-from commsnav.cli.app import app
+from commsnav.cli.app import COMMANDS as LISTED
 from helpers import ROOT
 
-COMMANDS = sorted(c.name for c in app.registered_commands)
+COMMANDS = sorted(LISTED)
 
 
 def test_expected_commands_exist():

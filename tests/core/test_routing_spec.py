@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from commsnav.core.routing.spec import Flow, RoutingOutcome, RoutingSpec
 
@@ -56,3 +59,14 @@ def test_a_routing_result_is_frozen():
     assert not result.feasible and np.isnan(result.slack) and not result.alpha.any()
     with pytest.raises(FrozenInstanceError):
         result.slack = 1.0  # type: ignore[misc]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(min_value=0.5, max_value=1.0, exclude_min=True, exclude_max=True))
+def test_z_is_the_normal_quantile_of_the_standard_library_and_of_scipy_stats(confidence):
+    """z of eq. 5 from ``scipy.special.ndtri`` (no scipy.stats at start-up): two independent oracles."""
+    from scipy.stats import norm
+
+    z = RoutingSpec(3, (Flow(0, 2, 0.5),), confidence).z
+    assert abs(z - NormalDist().inv_cdf(confidence)) <= 1e-12 * max(1.0, abs(z))
+    assert z == float(norm.ppf(confidence))  # bit for bit: the results of every solve are unchanged
