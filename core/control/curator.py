@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from commsnav.core.arrays import FloatArray
+from commsnav.core.arrays import FloatArray, length
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def curate(
         raise ValueError(f"waypoint index {w} outside 0..{wp.shape[0] - 1}")
     if w == wp.shape[0] - 1:
         return state
-    close = float(np.linalg.norm(np.asarray(position, dtype=np.float64) - wp[w])) <= delta
+    close = length(np.asarray(position, dtype=np.float64) - wp[w]) <= delta
     due = t - state.issued_at > tau[w + 1] - tau[w]
     if close and due:
         return CuratorState(index=w + 1, issued_at=float(t))

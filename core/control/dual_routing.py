@@ -42,7 +42,7 @@ neighbours' latest ones.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -117,9 +117,16 @@ def receive(state: RoutingState, own_index: int, inbox: Sequence[NeighbourMessag
         s = msg.sender
         if s != own_index:
             lam[s], a_in[s], pos[s] = msg.lam, msg.alpha[own_index], msg.position
-            curv[s], age[s] = projection_slope(msg.alpha)[own_index], 0
-    return replace(state, nb_lam=lam, nb_alpha_in=a_in, nb_position=pos, nb_in_curv=curv,
-                   nb_age=age)
+            curv[s], age[s] = _slope_towards(msg.alpha, own_index), 0
+    return RoutingState(state.lam, state.lam_prev, state.alpha, lam, a_in, pos, curv, age, state.margin,
+                        state.curv, state.iteration)
+
+
+def _slope_towards(alpha: FloatArray, index: int) -> FloatArray:
+    """``projection_slope(alpha)[index]``, computing only that row."""
+    n_active = int(np.count_nonzero(alpha > 0.0))
+    share = 1.0 / n_active if n_active and alpha.sum() > 1.0 - 1.0e-9 else 0.0
+    return np.where(alpha[index] > 0.0, 1.0 - share, 0.0)
 
 
 def link_rates(
@@ -179,13 +186,14 @@ def dual_step(
     """
     st = receive(state, own_index, inbox)
     r_in_all = rates_out if rates_in is None else rates_in
-    valid = (st.nb_age <= params.max_stale) & (np.arange(st.nb_age.shape[0]) != own_index)
+    valid = st.nb_age <= params.max_stale
+    valid[own_index] = False
     r_out = np.where(valid & (rates_out > params.link_min), rates_out, 0.0)
     r_in = np.where(valid & (r_in_all > params.link_min), r_in_all, 0.0)
 
     # Dual gradient: the constraint value of the routing broadcast last round.
-    grad = margins_from_rows(st.alpha, st.nb_alpha_in, r_out, r_in, own_index, flows)
-    grad = grad - margin_target(st.lam, flows, params)
+    target = margin_target(st.lam, flows, params)
+    grad = margins_from_rows(st.alpha, st.nb_alpha_in, r_out, r_in, own_index, flows) - target
     step_prev = st.lam - st.lam_prev
     flipped = grad * step_prev > 0.0  # the last move overshot
     curv = st.curv
@@ -196,21 +204,21 @@ def dual_step(
     else:
         bound = preconditioner(r_out, r_in, flows, params)
         diag = hessian_diagonal(st.alpha, st.nb_in_curv, r_out, r_in, st.lam, flows, params,
-                                own_index)
+                                own_index, target)
         finite = np.isfinite(st.curv)
         factor = np.where(flipped & params.damp, 1.0 / params.shrink, params.shrink)
         held = np.where(finite, factor * np.where(finite, st.curv, 0.0), np.inf)
-        curv = np.clip(np.maximum(diag, held), params.floor * bound, bound)
+        curv = np.minimum(np.maximum(np.maximum(diag, held), params.floor * bound), bound)
         eps = _scaled(params.gamma, curv)
     beta = np.where(flipped & params.restart, 0.0, params.momentum)
-    lam = np.clip(st.lam - eps * grad + beta * step_prev, 0.0, params.lam_max)
+    lam = np.minimum(np.maximum(st.lam - eps * grad + beta * step_prev, 0.0), params.lam_max)
     lam = np.where(flows.destination == own_index, 0.0, lam)
 
     # Local problem (12): project R_ij (lam_i - lam_j) / (2c) onto the capped simplex.
     alpha = project_capped_simplex(r_out[:, None] * (lam[None, :] - st.nb_lam) / (2.0 * params.c))
     margin = margins_from_rows(alpha, st.nb_alpha_in, r_out, r_in, own_index, flows)
-    new = replace(st, lam=lam, lam_prev=st.lam, alpha=alpha, margin=margin, curv=curv,
-                  nb_age=np.minimum(st.nb_age + 1, NEVER_HEARD), iteration=st.iteration + 1)
+    new = RoutingState(lam, st.lam, alpha, st.nb_lam, st.nb_alpha_in, st.nb_position, st.nb_in_curv,
+                       np.minimum(st.nb_age + 1, NEVER_HEARD), margin, curv, st.iteration + 1)
     return new, RoutingFields(lam=lam, alpha=alpha)
 
 

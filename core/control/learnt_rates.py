@@ -168,7 +168,7 @@ def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: L
 
     ``Rbar_ij`` is the model's rate, or its ratio at the last RSSI where that is used.
     """
-    prior = np.clip(np.asarray(model, dtype=np.float64), 0.0, 1.0)
+    prior = np.minimum(np.maximum(np.asarray(model, dtype=np.float64), 0.0), 1.0)
     measured = counts.power_prior[senders]
     prior = np.where(np.isfinite(measured), measured, prior)
     lam = params.forgetting
@@ -176,11 +176,11 @@ def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: L
     decay = lam ** np.minimum(quiet, RESET_MEMORIES * params.memory)
     h = counts.heard[senders] * decay
     m = counts.missed[senders] * decay + (1.0 - decay) / (1.0 - lam)
-    w = params.prior_weight * np.clip(1.0 - (h + m) / params.memory, 0.0, 1.0)  # forgotten like them
+    w = params.prior_weight * np.minimum(np.maximum(1.0 - (h + m) / params.memory, 0.0), 1.0)  # forgotten
     total = w + h + m
     safe = np.where(total > 0.0, total, 1.0)
     est = np.where(total > 0.0, (w * prior + h) / safe, prior)
-    return np.asarray(np.clip(est, 0.0, 1.0), dtype=np.float64)
+    return np.asarray(np.minimum(np.maximum(est, 0.0), 1.0), dtype=np.float64)
 
 
 def learnt_links(

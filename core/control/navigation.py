@@ -75,7 +75,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from commsnav.core.arrays import FloatArray
+from commsnav.core.arrays import FloatArray, length
 from commsnav.core.control.dual_routing import LocalFlows, RoutingState, recent_neighbours
 from commsnav.core.control.rates import RateModel
 
@@ -198,7 +198,7 @@ def _raw_terms(
         phys.append((d - params.clearance, np.asarray(g, dtype=np.float64), params.obstacle_scale))
     for xj in others:
         diff = x - xj
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         phys.append((d - params.separation, diff / max(d, 1.0e-9), params.separation_scale))
     return c, phys
 
@@ -266,9 +266,9 @@ def velocity(
     """
     x = np.asarray(x, dtype=np.float64)
     diff = x - np.asarray(goal, dtype=np.float64)
-    dist = float(np.linalg.norm(diff))
+    dist = length(diff)
     c, phys = _raw_terms(x, others, params, obstacles, comm)
-    breached = [g / max(float(np.linalg.norm(g)), 1e-12) for v, g, _ in phys if v <= 0.0]
+    breached = [g / max(length(g), 1e-12) for v, g, _ in phys if v <= 0.0]
     if breached:
         return _along(np.sum(breached, axis=0), params.escape * params.v_max)
     squashed = [_squash(v, g, scale) for v, g, scale in phys]
@@ -299,7 +299,7 @@ def free_gain(u: float, params: NavParams) -> float:
 
 def _saturate(command: FloatArray, v_max: float) -> FloatArray:
     """``command`` scaled down to ``v_max`` if it is faster."""
-    speed = float(np.linalg.norm(command))
+    speed = length(command)
     if speed > v_max:
         command = command * (v_max / speed)
     return np.asarray(command, dtype=np.float64)
@@ -307,7 +307,7 @@ def _saturate(command: FloatArray, v_max: float) -> FloatArray:
 
 def _along(direction: FloatArray, speed: float) -> FloatArray:
     """``speed`` along ``direction`` (zero if the direction vanishes)."""
-    norm = float(np.linalg.norm(direction))
+    norm = length(direction)
     if norm < 1.0e-12:
         return np.zeros(2)
     return np.asarray(speed * direction / norm, dtype=np.float64)
@@ -328,7 +328,7 @@ def circle_obstacle(center: FloatArray, radius: float) -> ObstacleFn:
 
     def fn(x: FloatArray) -> tuple[float, FloatArray]:
         diff = np.asarray(x, dtype=np.float64) - c
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         return d - radius, diff / max(d, 1.0e-12)
 
     return fn
@@ -344,7 +344,7 @@ def segment_obstacle(a: FloatArray, b: FloatArray) -> ObstacleFn:
         ax = np.asarray(x, dtype=np.float64) - pa
         t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, float(ax @ ab) / length2))
         diff = ax - t * ab
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         return d, diff / max(d, 1.0e-12)
 
     return fn

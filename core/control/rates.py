@@ -7,6 +7,7 @@ them). :class:`LinkRates` is what the controller uses: one vectorised channel ca
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -136,15 +137,25 @@ class LinkRates(RateModel):
 
     def _five(self, x: FloatArray, others: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``links`` at the robot and its four displaced copies (5, M) each."""
-        offsets = np.array([[0.0, 0.0], [self.h, 0.0], [-self.h, 0.0], [0.0, self.h], [0.0, -self.h]])
-        return self.links(np.reshape(x, (1, 2)) + offsets, others)
+        return self.links(np.reshape(x, (1, 2)) + _stencil(self.h), others)
+
+
+@functools.lru_cache(maxsize=8)
+def _stencil(h: float) -> FloatArray:
+    """The offsets of the robot and its four displaced copies (read-only, shared)."""
+    offsets = np.array([[0.0, 0.0], [h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
+    offsets.flags.writeable = False
+    return offsets
 
 
 def _central(
     values: FloatArray, h: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Reciprocal value and central-difference gradient from five rows (robot, +x, -x, +y, -y)."""
-    g = np.stack([values[1] - values[2], values[3] - values[4]], axis=1) / (2.0 * h)
+    g = np.empty((values.shape[1], 2))
+    np.subtract(values[1], values[2], out=g[:, 0])
+    np.subtract(values[3], values[4], out=g[:, 1])
+    g /= 2.0 * h
     return values[0], values[0].copy(), g, g.copy()
 
 

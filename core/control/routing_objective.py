@@ -115,14 +115,22 @@ def utility_shift(flows: LocalFlows, params: DualParams) -> FloatArray:
     return np.asarray(base - params.e_u, dtype=np.float64)
 
 
-def margin_target(lam: FloatArray, flows: LocalFlows, params: DualParams) -> FloatArray:
-    """Maximiser of ``U(a) - lambda a`` over ``a_min <= a <= 1`` (closed form)."""
+def margin_target(lam: FloatArray, flows: LocalFlows, params: DualParams,
+                  weight: FloatArray | None = None) -> FloatArray:
+    """Maximiser of ``U(a) - lambda a`` over ``a_min <= a <= 1`` (closed form).
+
+    ``weight`` is :func:`utility_weight` if the caller has it already.
+    """
     upper = np.maximum(1.0, flows.a_min)
-    weight = utility_weight(flows, params)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = utility_shift(flows, params) + weight / lam
-    a = np.where(lam > 0.0, a, upper)
-    return np.clip(np.where(weight > 0.0, a, flows.a_min), flows.a_min, upper)
+    if weight is None:
+        weight = utility_weight(flows, params)
+    lam = np.asarray(lam, dtype=np.float64)
+    positive = lam > 0.0
+    # w / lambda where lambda > 0 (the other entries are replaced by the upper bound below)
+    ratio = np.divide(weight, lam, out=np.zeros(np.broadcast_shapes(weight.shape, lam.shape)),
+                      where=positive)
+    a = np.where(positive, utility_shift(flows, params) + ratio, upper)
+    return np.minimum(np.maximum(np.where(weight > 0.0, a, flows.a_min), flows.a_min), upper)
 
 
 def margins_from_rows(alpha_out: FloatArray, alpha_in: FloatArray, rates_out: FloatArray,
@@ -143,20 +151,24 @@ def preconditioner(rates_out: FloatArray, rates_in: FloatArray, flows: LocalFlow
 
 def hessian_diagonal(alpha: FloatArray, nb_in_curv: FloatArray, rates_out: FloatArray,
                      rates_in: FloatArray, lam: FloatArray, flows: LocalFlows,
-                     params: DualParams, own_index: int) -> FloatArray:
+                     params: DualParams, own_index: int,
+                     target: FloatArray | None = None) -> FloatArray:
     """Diagonal of the dual Hessian at this robot from local data only, (K,).
 
     Own row (capped-simplex projection, active set S, cap binding or not), the neighbours'
     rows towards this robot (their projection slopes) and ``weight / lambda^2`` of the target.
+    ``target`` is :func:`margin_target` at ``lam`` if the caller has it already.
     """
     active = alpha > 0.0
     r_act = np.where(active, rates_out[:, None], 0.0)
     h_out = np.sum(r_act**2, axis=0)
-    if active.any() and alpha.sum() > 1.0 - 1.0e-9:
-        h_out = h_out - np.sum(r_act, axis=0) ** 2 / int(active.sum())
+    n_active = int(np.count_nonzero(active))
+    if n_active and alpha.sum() > 1.0 - 1.0e-9:
+        h_out = h_out - np.sum(r_act, axis=0) ** 2 / n_active
     h_in = np.where(flows.destination == own_index, 0.0, (rates_in**2) @ nb_in_curv)
     weight = utility_weight(flows, params)
-    target = margin_target(lam, flows, params)
+    if target is None:
+        target = margin_target(lam, flows, params, weight)
     free = ((weight > 0.0) & (lam > 0.0) & (target > flows.a_min)
             & (target < np.maximum(1.0, flows.a_min)))
     h_u = np.where(free, weight / np.maximum(lam, 1e-150) ** 2, 0.0)
