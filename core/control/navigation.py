@@ -178,12 +178,16 @@ def communication_obstacle(
     return float(value[k]), np.asarray(grads[:, k], dtype=np.float64)
 
 
-def _squash(value: float, grad: FloatArray, scale: float) -> tuple[float, FloatArray]:
+Vector2 = tuple[float, float]  # a 2-vector as two floats: the same IEEE operations as a (2,) array's
+
+
+def _squash(value: float, grad: FloatArray, scale: float) -> tuple[float, Vector2]:
     """``tanh(max(value, 0) / scale)`` and its gradient."""
     if value <= 0.0:
-        return 0.0, np.zeros(2)
+        return 0.0, (0.0, 0.0)
     t = float(np.tanh(value / scale))
-    return t, (1.0 - t * t) / scale * grad
+    slope = (1.0 - t * t) / scale
+    return t, (slope * float(grad[0]), slope * float(grad[1]))
 
 
 def _raw_terms(
@@ -203,13 +207,14 @@ def _raw_terms(
     return c, phys
 
 
-def _product(terms: Sequence[tuple[float, FloatArray]]) -> tuple[float, FloatArray]:
+def _product(terms: Sequence[tuple[float, Vector2]]) -> tuple[float, FloatArray]:
     """Product of factors and its gradient, without dividing by a vanishing factor."""
-    beta, grad = 1.0, np.zeros(2)
-    for value, g in terms:
-        grad = grad * value + beta * g
+    beta, gx, gy = 1.0, 0.0, 0.0
+    for value, (tx, ty) in terms:
+        gx = gx * value + beta * tx
+        gy = gy * value + beta * ty
         beta *= value
-    return beta, grad
+    return beta, np.array([gx, gy])
 
 
 def obstacle_product(

@@ -143,7 +143,7 @@ def margins_from_rows(alpha_out: FloatArray, alpha_in: FloatArray, rates_out: Fl
 def preconditioner(rates_out: FloatArray, rates_in: FloatArray, flows: LocalFlows,
                    params: DualParams) -> FloatArray:
     """Upper bound ``D_i^k`` of the diagonal of the dual Hessian (dual_routing's docstring)."""
-    links = float(np.sum(rates_out**2) + np.sum(rates_in**2)) / (2.0 * params.c)
+    links = float((rates_out**2).sum() + (rates_in**2).sum()) / (2.0 * params.c)
     weight = utility_weight(flows, params)
     span = (np.maximum(1.0, flows.a_min) - utility_shift(flows, params)) ** 2
     return np.asarray(links + np.where(weight > 0.0, span / np.maximum(weight, 1e-300), 0.0))
@@ -161,10 +161,10 @@ def hessian_diagonal(alpha: FloatArray, nb_in_curv: FloatArray, rates_out: Float
     """
     active = alpha > 0.0
     r_act = np.where(active, rates_out[:, None], 0.0)
-    h_out = np.sum(r_act**2, axis=0)
+    h_out = (r_act**2).sum(axis=0)
     n_active = int(np.count_nonzero(active))
     if n_active and alpha.sum() > 1.0 - 1.0e-9:
-        h_out = h_out - np.sum(r_act, axis=0) ** 2 / n_active
+        h_out = h_out - r_act.sum(axis=0) ** 2 / n_active
     h_in = np.where(flows.destination == own_index, 0.0, (rates_in**2) @ nb_in_curv)
     weight = utility_weight(flows, params)
     if target is None:
