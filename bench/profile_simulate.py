@@ -3,7 +3,9 @@
     .venv/bin/python bench/profile_simulate.py [--mission levine-corner] [--system hybrid]
         [--duration 40] [--stats out.prof]
 
-Profiles one seeded trial (the plan of seed 0, trial seed 0) and prints the cumulative time
+Profiles one seeded trial as ``commsnav simulate`` runs it (``runlog.trials.execute_trial``
+with its log in a temporary directory; the plan of seed 0, trial 0 of seed 0) and prints the
+cumulative time
 of each component as a share of the whole run, from the profile's own call records (a
 function's cumulative time counts once however deep it recurses). cProfile's overhead is
 larger for many small calls, so the shares lean towards the controller's small-array work;
@@ -17,9 +19,9 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
+import tempfile
 import time
-
-import numpy as np
+from pathlib import Path
 
 # component -> (module path fragment, function names) whose cumulative time it is
 COMPONENTS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -44,6 +46,7 @@ COMPONENTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "events and task": ("core/", ("update_events", "update_progress")),
     "localisation": ("core/sim/bodies.py", ("believed",)),
     "delivered-rate window": ("core/sim/network.py", ("rate", "push")),
+    "logging (log.csv, routes.csv rows)": ("runlog/trials.py", ("on_tick", "flush")),
 }
 
 
@@ -71,28 +74,30 @@ def main() -> None:
     parser.add_argument("--stats", default=None, help="also write the raw profile here")
     args = parser.parse_args()
 
-    from commsnav.core.control.configs import WaypointSchedule
     from commsnav.core.mission.loader import load_mission
+    from commsnav.core.mission.team import flow_labels
     from commsnav.core.planner import plan_mission
-    from commsnav.core.sim.runner import run_to_end, simulate
-    from commsnav.core.sim.systems import make_team
+    from commsnav.runlog.trials import MEDIUM_COLUMNS, execute_trial, trial_meta
+    from commsnav.runlog.writer import RunLog
 
     mission = load_mission(args.mission)
-    wp = WaypointSchedule.from_plan(plan_mission(mission, seed=0))
-    team = make_team(args.system, mission, wp)
-    gen = simulate(mission, team, np.random.default_rng(0), args.duration)
-    profile = cProfile.Profile()
-    t0 = time.process_time()
-    profile.enable()
-    outcome = run_to_end(gen)
-    profile.disable()
-    cpu = time.process_time() - t0
+    plan = plan_mission(mission, seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        meta = trial_meta(mission, plan, args.system, 0, 0)
+        log = RunLog(Path(tmp) / "trial", flow_labels(mission), meta, extra_columns=MEDIUM_COLUMNS)
+        profile = cProfile.Profile()
+        t0 = time.process_time()
+        profile.enable()
+        result = execute_trial(mission, plan, args.system, 0, 0, args.duration, log)
+        profile.disable()
+        cpu = time.process_time() - t0
+    simulated = float(result["outcome"]["duration"]) if "outcome" in result else float("nan")
     if args.stats:
         profile.dump_stats(args.stats)
     stats = pstats.Stats(profile)
     total = stats.total_tt  # type: ignore[attr-defined]
-    print(f"## {args.system} on {args.mission}: {outcome.duration:.1f} simulated s, {cpu:.2f} CPU s "
-          f"under the profiler ({outcome.duration / cpu:.1f}x real time with its overhead)")
+    print(f"## {args.system} on {args.mission}: {simulated:.1f} simulated s, {cpu:.2f} CPU s "
+          f"under the profiler ({simulated / cpu:.1f}x real time with its overhead)")
     print(f"{'component':<42} {'share':>6} {'calls':>7}")
     for label, seconds, calls in summary(stats):
         print(f"{label:<42} {seconds / total:>6.0%} {calls:>7}")
