@@ -115,10 +115,15 @@ def write_text(path: Path, text: str) -> None:
     safewrite.atomic_write(path, text)
 
 
+def to_jsonable(value: Any) -> Any:
+    """:func:`commsnav.runlog.files.to_jsonable`, imported on use (it loads numpy)."""
+    from commsnav.runlog.files import to_jsonable as convert
+
+    return convert(value)
+
+
 def write_json(path: Path, value: Any) -> None:
     """Replace a file whole with a value as indented JSON."""
-    from commsnav.runlog.files import to_jsonable  # numpy: not for commands that print no JSON
-
     write_text(path, json.dumps(to_jsonable(value), indent=2) + "\n")
 
 
@@ -131,6 +136,4 @@ def check_finite(value: float | None) -> float | None:
 
 def print_json(value: Any) -> None:
     """Print a value as JSON on stdout (nothing else goes to stdout with --json)."""
-    from commsnav.runlog.files import to_jsonable
-
     typer.echo(json.dumps(to_jsonable(value), indent=2))

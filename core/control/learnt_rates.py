@@ -176,7 +176,8 @@ def estimate(counts: LinkCounts, model: FloatArray, senders: IntArray, params: L
     decay = lam ** np.minimum(quiet, RESET_MEMORIES * params.memory)
     h = counts.heard[senders] * decay
     m = counts.missed[senders] * decay + (1.0 - decay) / (1.0 - lam)
-    w = params.prior_weight * np.minimum(np.maximum(1.0 - (h + m) / params.memory, 0.0), 1.0)  # forgotten
+    # the prior's weight, forgotten like the counts
+    w = params.prior_weight * np.minimum(np.maximum(1.0 - (h + m) / params.memory, 0.0), 1.0)
     total = w + h + m
     safe = np.where(total > 0.0, total, 1.0)
     est = np.where(total > 0.0, (w * prior + h) / safe, prior)
