@@ -18,7 +18,6 @@ from rich.markup import escape
 from commsnav.cli import interrupts
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
 from commsnav.runlog import safewrite
-from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
 _WIDTH = None if sys.stdout.isatty() else 150
@@ -114,6 +113,13 @@ def write_text(path: Path, text: str) -> None:
         DataError: the path cannot be written; a previous file is left as it was.
     """
     safewrite.atomic_write(path, text)
+
+
+def to_jsonable(value: Any) -> Any:
+    """:func:`commsnav.runlog.files.to_jsonable`, imported on use (it loads numpy)."""
+    from commsnav.runlog.files import to_jsonable as convert
+
+    return convert(value)
 
 
 def write_json(path: Path, value: Any) -> None:

@@ -75,7 +75,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from commsnav.core.arrays import FloatArray
+from commsnav.core.arrays import FloatArray, length
 from commsnav.core.control.dual_routing import LocalFlows, RoutingState, recent_neighbours
 from commsnav.core.control.rates import RateModel
 
@@ -178,12 +178,16 @@ def communication_obstacle(
     return float(value[k]), np.asarray(grads[:, k], dtype=np.float64)
 
 
-def _squash(value: float, grad: FloatArray, scale: float) -> tuple[float, FloatArray]:
+Vector2 = tuple[float, float]  # a 2-vector as two floats: the same IEEE operations as a (2,) array's
+
+
+def _squash(value: float, grad: FloatArray, scale: float) -> tuple[float, Vector2]:
     """``tanh(max(value, 0) / scale)`` and its gradient."""
     if value <= 0.0:
-        return 0.0, np.zeros(2)
+        return 0.0, (0.0, 0.0)
     t = float(np.tanh(value / scale))
-    return t, (1.0 - t * t) / scale * grad
+    slope = (1.0 - t * t) / scale
+    return t, (slope * float(grad[0]), slope * float(grad[1]))
 
 
 def _raw_terms(
@@ -198,18 +202,19 @@ def _raw_terms(
         phys.append((d - params.clearance, np.asarray(g, dtype=np.float64), params.obstacle_scale))
     for xj in others:
         diff = x - xj
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         phys.append((d - params.separation, diff / max(d, 1.0e-9), params.separation_scale))
     return c, phys
 
 
-def _product(terms: Sequence[tuple[float, FloatArray]]) -> tuple[float, FloatArray]:
+def _product(terms: Sequence[tuple[float, Vector2]]) -> tuple[float, FloatArray]:
     """Product of factors and its gradient, without dividing by a vanishing factor."""
-    beta, grad = 1.0, np.zeros(2)
-    for value, g in terms:
-        grad = grad * value + beta * g
+    beta, gx, gy = 1.0, 0.0, 0.0
+    for value, (tx, ty) in terms:
+        gx = gx * value + beta * tx
+        gy = gy * value + beta * ty
         beta *= value
-    return beta, grad
+    return beta, np.array([gx, gy])
 
 
 def obstacle_product(
@@ -266,9 +271,9 @@ def velocity(
     """
     x = np.asarray(x, dtype=np.float64)
     diff = x - np.asarray(goal, dtype=np.float64)
-    dist = float(np.linalg.norm(diff))
+    dist = length(diff)
     c, phys = _raw_terms(x, others, params, obstacles, comm)
-    breached = [g / max(float(np.linalg.norm(g)), 1e-12) for v, g, _ in phys if v <= 0.0]
+    breached = [g / max(length(g), 1e-12) for v, g, _ in phys if v <= 0.0]
     if breached:
         return _along(np.sum(breached, axis=0), params.escape * params.v_max)
     squashed = [_squash(v, g, scale) for v, g, scale in phys]
@@ -299,7 +304,7 @@ def free_gain(u: float, params: NavParams) -> float:
 
 def _saturate(command: FloatArray, v_max: float) -> FloatArray:
     """``command`` scaled down to ``v_max`` if it is faster."""
-    speed = float(np.linalg.norm(command))
+    speed = length(command)
     if speed > v_max:
         command = command * (v_max / speed)
     return np.asarray(command, dtype=np.float64)
@@ -307,7 +312,7 @@ def _saturate(command: FloatArray, v_max: float) -> FloatArray:
 
 def _along(direction: FloatArray, speed: float) -> FloatArray:
     """``speed`` along ``direction`` (zero if the direction vanishes)."""
-    norm = float(np.linalg.norm(direction))
+    norm = length(direction)
     if norm < 1.0e-12:
         return np.zeros(2)
     return np.asarray(speed * direction / norm, dtype=np.float64)
@@ -328,7 +333,7 @@ def circle_obstacle(center: FloatArray, radius: float) -> ObstacleFn:
 
     def fn(x: FloatArray) -> tuple[float, FloatArray]:
         diff = np.asarray(x, dtype=np.float64) - c
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         return d - radius, diff / max(d, 1.0e-12)
 
     return fn
@@ -344,7 +349,7 @@ def segment_obstacle(a: FloatArray, b: FloatArray) -> ObstacleFn:
         ax = np.asarray(x, dtype=np.float64) - pa
         t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, float(ax @ ab) / length2))
         diff = ax - t * ab
-        d = float(np.linalg.norm(diff))
+        d = length(diff)
         return d, diff / max(d, 1.0e-12)
 
     return fn
