@@ -109,7 +109,8 @@ ROBOT_FORBIDDEN = ("ompl", "clarabel", "cvxpy", "matplotlib", "dask", "distribut
 # ... except what it reads or shares: a plan file (the Plan model and its check against the
 # mission), and the packet-slot arithmetic its flow traffic shares with the simulated medium
 ROBOT_ALLOWED = {"commsnav.core.planner", "commsnav.core.planner.plan", "commsnav.core.planner.plan_check",
-                 "commsnav.core.planner.budget", "commsnav.core.sim", "commsnav.core.sim.network"}
+                 "commsnav.core.planner.budget", "commsnav.core.sim", "commsnav.core.sim.network",
+                 "commsnav.core.sim.ledger"}  # network's slot arithmetic and its flows' ledger (pure)
 
 
 def test_the_robot_process_loads_no_planner_no_solver_no_simulator(tmp_path):

@@ -37,7 +37,7 @@ from commsnav.core.control.messages import (  # noqa: E402
     PositionReport,
 )
 from commsnav.core.mission.loader import load_mission  # noqa: E402
-from commsnav.core.mission.variants import old_world, with_section  # noqa: E402
+from commsnav.core.mission.variants import old_world, with_load, with_section  # noqa: E402
 from commsnav.core.sim.runner import simulate  # noqa: E402
 from commsnav.core.sim.systems import make_team  # noqa: E402
 from helpers import DATA, drive_team  # noqa: E402
@@ -90,7 +90,8 @@ def message_numbers(out: Outgoing) -> np.ndarray:
 
 
 def sim_log(system: str, wp: WaypointSchedule) -> dict[str, np.ndarray]:
-    mission = old_world(load_mission("levine-corner"))
+    # backlogged sources, as when the fixture was recorded (a stream's frame times are draws too)
+    mission = with_load(old_world(load_mission("levine-corner")), "saturate")
     run = simulate(mission, make_team(system, mission, wp), np.random.default_rng(0), SIM_SECONDS)  # type: ignore[arg-type]
     ticks = list(run)
     return {
