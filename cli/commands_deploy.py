@@ -19,7 +19,6 @@ import typer
 from commsnav.cli import common
 from commsnav.cli.common import console, err_console
 from commsnav.cli.deploy_session import as_robot, finish, rehearse, with_live
-from commsnav.core import safeio
 from commsnav.core.mission import Mission
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS
@@ -76,7 +75,8 @@ def deploy(
     ] = None,
     new_key_file: Annotated[
         Path | None,
-        typer.Option("--new-key", help="Write a new random mission key to FILE (mode 0600) and exit."),
+        typer.Option("--new-key", parser=common.output_path,
+                     help="Write a new random mission key to FILE (mode 0600) and exit."),
     ] = None,
     pose: Annotated[
         str, typer.Option("--pose", help="odometry, or udp:PORT for 't x y theta' lines.")
@@ -87,7 +87,8 @@ def deploy(
                      help="Mission seconds to run, at most a day (default: the mission's)."),
     ] = None,
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Log directory (default runs/deploy-...).")
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Log directory (default runs/deploy-...).")
     ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Rehearsal: replace the run that -o DIR holds already.")
@@ -189,8 +190,9 @@ def deploy(
     seconds = float(duration if duration is not None else loaded.spec.simulation.duration)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     if dry_run:
-        out = output or Path("runs") / safeio.safe_name(f"rehearsal-{loaded.name}-{stamp}")
-        check_run_dir(out, overwrite)
+        out = output or common.default_output(f"rehearsal-{loaded.name}-{stamp}", f"rehearsal-{stamp}")
+        cleared = check_run_dir(out, overwrite)
+        common.refuse_overlap({"-o": out}, {"mission file": Path(loaded.source), "plan": plan_file}, cleared)
         plan = read_plan(plan_file, loaded, ignore_digest) if plan_file is not None else _plan(loaded)
         prepare_run_dir(out, overwrite)
         opts = RehearsalOptions(seconds, loss, seed, time_scale, lead, dispatch_timeout, packet_size)
@@ -216,7 +218,8 @@ def deploy(
         plan = read_plan(plan_file, loaded, ignore_digest)
     elif robot is None:
         _bad("give --robot ID (the robot this agent drives), or --base at the access point")
-    out = output or Path("runs") / safeio.safe_name(f"deploy-{loaded.name}-{robot}-{stamp}")
+    out = output or common.default_output(f"deploy-{loaded.name}-{robot}-{stamp}", f"deploy-{stamp}")
+    common.refuse_overlap({"-o": out}, {"mission file": Path(loaded.source), "plan": plan_file})
     if os.path.lexists(out) and not out.is_dir():
         _bad(f"-o {out} exists and is not a directory")
     robot_plan = None
@@ -302,5 +305,5 @@ def _plan(loaded: Mission) -> Plan:
 
 
 def _bad(text: str) -> NoReturn:
-    err_console.print(f"[bold red]error:[/] {text}", highlight=False)
+    common.print_error(text)
     raise typer.Exit(common.EXIT_BAD_INPUT)

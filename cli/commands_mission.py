@@ -93,7 +93,7 @@ def validate(
 def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
     spec = mission.spec
     m = info["map"]
-    console.print(f"[bold]{spec.name}[/]  {spec.description}")
+    console.print(common.styled((spec.name, "bold"), "  ", spec.description))
     console.print(
         f"map {m['name']}: {m['size_m'][0]:.1f} x {m['size_m'][1]:.1f} m, "
         f"{m['free_area_m2']:.1f} m^2 free, locations: {', '.join(m['locations']) or '-'}"
@@ -134,13 +134,15 @@ def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
 
 def show(
     mission: MissionArg,
-    output: Annotated[Path, typer.Option("-o", "--output", help="PNG file to write.")] = Path("mission.png"),
+    output: Annotated[Path, typer.Option("-o", "--output", parser=common.output_path,
+                     help="PNG file to write.")] = Path("mission.png"),
 ) -> None:
     """Draw a mission: map, locations, robots by role, the task and the start links."""
     from commsnav.cli import draw
 
     safewrite.check_target(output)
     loaded = load_mission(mission)
+    common.refuse_overlap({"-o": output}, {"mission file": Path(loaded.source)})
     fig, ax = draw.new_figure(loaded.map)
     draw.draw_map(ax, loaded.map)
     mean, _ = loaded.channel().matrices(loaded.starts)
@@ -167,7 +169,8 @@ def show(
 
 def schema(
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Write to a file instead of stdout.")
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Write to a file instead of stdout.")
     ] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="The schema of sweep files instead.")] = False,
 ) -> None:

@@ -40,7 +40,8 @@ def register(app: typer.Typer) -> None:
 
 def plan(
     mission: MissionArg,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Plan file to write.")] = Path(
+    output: Annotated[Path, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Plan file to write.")] = Path(
         "plan.json"
     ),
     seed: Annotated[int, typer.Option("--seed", min=0, max=common.SEED_MAX,
@@ -58,7 +59,8 @@ def plan(
         typer.Option("--algorithm", help="Override the mission's planner.algorithm."),
     ] = None,
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Also draw the plan to this PNG.")
+        Path | None, typer.Option("--plot", parser=common.output_path,
+                     help="Also draw the plan to this PNG.")
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print a JSON summary on stdout, no progress.")
@@ -79,6 +81,7 @@ def plan(
         if target is not None:
             safewrite.check_target(target)  # before planning, not after
     loaded = load_mission(mission)
+    common.refuse_overlap({"-o": output, "--plot": plot}, {"mission file": Path(loaded.source)})
     if as_json:
         result = plan_mission(loaded, seed=seed, time_limit=time_limit, algorithm=algorithm)
     else:
@@ -98,8 +101,8 @@ def plan(
 def plan_with_progress(loaded: Any, seed: int, time_limit: float | None,
                        algorithm: str | None) -> Plan:
     """Plan a mission with a transient progress bar on stderr (used by plan, simulate, deploy)."""
-    columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
-               TextColumn("{task.fields[info]}"))
+    columns = (TextColumn("{task.description}", markup=False), BarColumn(), TimeElapsedColumn(),
+               TextColumn("{task.fields[info]}", markup=False))
     with Progress(*columns, console=err_console, transient=True) as bar:
         task = bar.add_task("planning", total=1.0, info="")
 
@@ -136,11 +139,11 @@ def summary(result: Plan, output: Path, plot: Path | None) -> dict[str, Any]:
 
 def _print_summary(info: dict[str, Any]) -> None:
     s = info["statistics"]
-    console.print(
-        f"[bold]{info['mission']}[/]: planned {info['waypoints']} waypoints, "
+    console.print(common.styled(
+        (str(info["mission"]), "bold"), f": planned {info['waypoints']} waypoints, "
         f"{info['duration']:.1f} s of motion, in {s['planning_time']:.2f} s "
         f"({info['algorithm']}, seed {info['seed']})"
-    )
+    ))
     robots = Table(title="robots", title_justify="left")
     for col in ("id", "distance (m)", "final position"):
         robots.add_column(col, justify="right" if col != "id" else "left")

@@ -135,7 +135,7 @@ def _animate(runs: list[RunSet], output: Path, show: bool, systems: list[str] | 
 
     jobs = [(run, run.of(system)[0]) for run in runs for system in run.systems
             if systems is None or system in systems]
-    columns = (TextColumn("animating {task.fields[info]}"), BarColumn(), MofNCompleteColumn(),
+    columns = (TextColumn("animating {task.fields[info]}", markup=False), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())
     figures: list[FigureFile] = []
     with Progress(*columns, console=err_console, transient=True, disable=not show) as bar:
@@ -158,7 +158,8 @@ def report(
                                    metavar="RUN_DIR")
     ],
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Report directory (default RUN_DIR/report, or "
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Report directory (default RUN_DIR/report, or "
                                   "./report for several runs).")
     ] = None,
     animate: Annotated[
@@ -183,6 +184,7 @@ def report(
         return
     if output is None:
         output = run_dirs[0] / "report" if len(run_dirs) == 1 else Path("report")
+    common.refuse_overlap({"-o": output}, {f"run directory {d}": d for d in run_dirs})
     result = build_report(run_dirs, output, animate=animate, show_progress=not as_json)
     common.write_json(output / "summary.json", result.to_json())
     if as_json:

@@ -8,14 +8,12 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import typer
-from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from commsnav.cli import common, interrupts
 from commsnav.cli.common import console, err_console
 from commsnav.cli.summary import print_summary, summarise
 from commsnav.cli.trial_pool import PoolResult, run_jobs
-from commsnav.core import safeio
 from commsnav.core.errors import DataError
 from commsnav.core.mission.loader import load_mission
 from commsnav.core.mission.spec import MAX_SIMULATED_SECONDS, MAX_STEPS
@@ -61,7 +59,8 @@ def simulate(
                                    help="Simulated seconds at most per trial (at most a day).")
     ] = None,
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Run directory (default runs/MISSION-TIME).")
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Run directory (default runs/MISSION-TIME).")
     ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace the run that -o DIR holds already.")
@@ -83,8 +82,9 @@ def simulate(
         raise DataError("--duration", 0, f"{steps:.3g} motion steps of simulation.dt, at most "
                         f"{MAX_STEPS:.0e}")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    root = output or Path("runs") / safeio.safe_name(f"{loaded.name}-{stamp}", f"run-{stamp}")
-    check_run_dir(root, overwrite)  # before planning: a refused directory costs nothing
+    root = output or common.default_output(f"{loaded.name}-{stamp}", f"run-{stamp}")
+    cleared = check_run_dir(root, overwrite)  # before planning: a refused directory costs nothing
+    common.refuse_overlap({"-o": root}, {"mission file": Path(loaded.source), "plan": plan_file}, cleared)
     if plan_file is not None:
         plan = read_plan(plan_file, loaded, ignore_digest)
     else:
@@ -115,11 +115,11 @@ def _finish(result: PoolResult, root: Path) -> None:
     for meta in failed:
         error = meta.get("error") or {}
         bug = int(error.get("exit_code", 1)) == 1
-        err_console.print(
-            f"[bold red]{'internal error' if bug else 'error'}:[/] {meta.get('system')} trial "
-            f"{meta.get('trial')} failed: {error.get('type', '?')}: {escape(str(error.get('message', '?')))} "
+        common.print_error(
+            f"{meta.get('system')} trial {meta.get('trial')} failed: {error.get('type', '?')}: "
+            f"{error.get('message', '?')} "
             f"({'a bug in commsnav; the traceback is' if bug else 'recorded'} in its run.json)",
-            highlight=False, soft_wrap=True,
+            "internal error" if bug else "error",
         )
     if result.interrupted:
         skipped = f"; {len(result.not_started)} trial(s) not started" if result.not_started else ""
@@ -143,7 +143,7 @@ def _plan(loaded: Any, seed: int, show: bool) -> Plan:
 def _run_all(jobs: list[TrialJob], workers: int, show: bool) -> PoolResult:
     """Run the jobs (in processes when workers > 1) with a progress bar."""
     columns = (TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("{task.fields[info]}"))
+               TextColumn("{task.fields[info]}", markup=False))
     with Progress(*columns, console=err_console, transient=True, disable=not show) as bar:
         task = bar.add_task("trials", total=len(jobs), info="")
         return run_jobs(

@@ -30,7 +30,8 @@ def sweep(
                             metavar="SWEEP")
     ],
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Sweep directory (default runs/sweep-NAME); "
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Sweep directory (default runs/sweep-NAME); "
                                   "running again into it resumes.")
     ] = None,
     workers: Annotated[
@@ -68,7 +69,8 @@ def sweep(
         raise typer.BadParameter("--workers is for local processes; --cluster local:N sets Dask's workers")
     loaded = load_sweep(sweep_file)
     points = _check_points(loaded, show=not as_json)
-    root = output or Path("runs") / f"sweep-{loaded.name}"
+    root = output or common.default_output(f"sweep-{loaded.name}", "sweep")
+    common.refuse_overlap({"-o": root}, {"sweep file": loaded.path})
     engine: Engine = (DaskEngine(cluster, scheduler) if cluster is not None or scheduler is not None
                       else LocalEngine(workers or 1))
     interrupted = False
@@ -98,7 +100,7 @@ def _check_points(loaded: Sweep, show: bool) -> list[LoadedPoint]:
 def _run(loaded: Sweep, points: list[LoadedPoint], root: Path, engine: Engine, duration: float | None,
          show: bool) -> SweepOutcome:
     columns = (TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("{task.fields[info]}"))
+               TextColumn("{task.fields[info]}", markup=False))
     total = len(points) * (1 + len(loaded.spec.systems) * loaded.spec.trials)
     with Progress(*columns, console=err_console, transient=True, disable=not show) as bar:
         task = bar.add_task("tasks", total=total, info=f"on {engine.description['engine']}")

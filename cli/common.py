@@ -13,17 +13,21 @@ from typing import Any
 
 import typer
 from rich.console import Console
-from rich.markup import escape
+from rich.text import Text
 
 from commsnav.cli import interrupts
+from commsnav.core import safeio
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
 from commsnav.runlog import safewrite
 from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
 _WIDTH = None if sys.stdout.isatty() else 150
-console = Console(width=_WIDTH)
-err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 150)
+# Text from missions, plans, logs and sweep files is printed as it is: the consoles never read
+# rich markup ("[/bold]") or emoji codes (":abc:") in what they print. Styling is explicit,
+# with rich Text (styled()).
+console = Console(width=_WIDTH, markup=False, emoji=False)
+err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 150, markup=False, emoji=False)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -42,9 +46,19 @@ def exit_code_of(exc: CommsnavError) -> int:
     return EXIT_BAD_INPUT
 
 
+def styled(*parts: str | tuple[str, str]) -> Text:
+    """Text made of plain parts and ``(text, style)`` parts; no part is read as markup."""
+    return Text.assemble(*parts)
+
+
+def print_error(text: str, label: str = "error") -> None:
+    """Print ``label: text`` on stderr, the label in bold red, the text as it is."""
+    err_console.print(styled((f"{label}:", "bold red"), " ", text), highlight=False, soft_wrap=True)
+
+
 def report_error(exc: CommsnavError) -> int:
     """Print an error for a person (no traceback) and return its exit code."""
-    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", markup=True, highlight=False, soft_wrap=True)
+    print_error(str(exc))
     return exit_code_of(exc)
 
 
@@ -81,11 +95,8 @@ def _internal_error(exc: Exception) -> int:
         raise exc
     where = write_crash_dump(traceback.format_exc())
     saved = f"The traceback is in {where}" if where else "The traceback could not be saved"
-    err_console.print(
-        f"[bold red]internal error:[/] {type(exc).__name__}: {escape(str(exc))}\n"
-        f"This is a bug in commsnav. {saved}; set COMMSNAV_DEBUG=1 to see it here.",
-        highlight=False,
-    )
+    print_error(f"{type(exc).__name__}: {exc}\n"
+                f"This is a bug in commsnav. {saved}; set COMMSNAV_DEBUG=1 to see it here.", "internal error")
     return EXIT_INTERNAL
 
 
@@ -131,3 +142,69 @@ def check_finite(value: float | None) -> float | None:
 def print_json(value: Any) -> None:
     """Print a value as JSON on stdout (nothing else goes to stdout with --json)."""
     typer.echo(json.dumps(to_jsonable(value), indent=2))
+
+
+def output_path(value: str | Path) -> Path:
+    """A typer parser of output paths: an empty or blank path is refused (it is not ".").
+
+    Raises:
+        typer.BadParameter: the path is empty or only white space.
+    """
+    if not str(value).strip():
+        raise typer.BadParameter("an empty path; give a file or directory name")
+    return Path(value)
+
+
+def default_output(name: str, fallback: str) -> Path:
+    """The default output directory ``runs/NAME`` of a name made from user data.
+
+    Every default output path derived from a mission's, sweep's or robot's name goes through
+    :func:`commsnav.core.safeio.safe_name`, so it is one component directly inside ``runs``.
+    """
+    return Path("runs") / safeio.safe_name(name, fallback)
+
+
+def _same(path: Path, other: Path) -> bool:
+    """The two paths name the same file or directory (after resolving links)."""
+    try:
+        return path.resolve() == other.resolve()
+    except (OSError, RuntimeError):
+        return False
+
+
+def _same_or_inside(path: Path, other: Path) -> bool:
+    """``path`` is ``other`` or lies inside it (after resolving links)."""
+    try:
+        a, b = path.resolve(), other.resolve()
+    except (OSError, RuntimeError):
+        return False
+    return a == b or b in a.parents
+
+
+def refuse_overlap(outputs: dict[str, Path | None], inputs: dict[str, Path | None],
+                   cleared: list[Path] | None = None) -> None:
+    """Refuse an output that is also an input, or an input that a run would clear.
+
+    Args:
+        outputs: option name -> output path (None: not given).
+        inputs: what the input is (for the message) -> its path.
+        cleared: the parts of an old run that ``--overwrite`` removes.
+
+    Raises:
+        DataError: an output is an input, or an input is (inside) a part to be cleared.
+    """
+    given_in = {what: p for what, p in inputs.items() if p is not None}
+    given_out = {opt: p for opt, p in outputs.items() if p is not None}
+    for what, source in given_in.items():
+        for option, target in given_out.items():
+            if _same(Path(target), Path(source)):
+                raise DataError(target, 0, f"{option} is the {what} read by this command: give another path")
+        for part in cleared or []:
+            if _same_or_inside(Path(source), part):
+                raise DataError(source, 0, f"the {what} is part of the run that --overwrite would remove: "
+                                "move it, or give another -o")
+    names = list(given_out.items())
+    for i, (option, target) in enumerate(names):
+        for other, second in names[i + 1:]:
+            if _same(Path(target), Path(second)):
+                raise DataError(target, 0, f"{option} and {other} name the same file")

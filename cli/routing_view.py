@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from rich.table import Table
 
-from commsnav.cli.common import console
+from commsnav.cli.common import console, styled
 from commsnav.core.errors import InfeasibleError
 from commsnav.core.mission import Mission
 from commsnav.core.mission.team import flow_names, routing_spec
@@ -60,11 +60,11 @@ def start_routing(mission: Mission, mean: np.ndarray, var: np.ndarray) -> dict[s
 
 def print_routing(mission: Mission, routing: dict[str, Any]) -> None:
     """A table of the start formation's routes and its slack."""
-    verdict = "[green]feasible[/]" if routing["feasible"] else "[red]infeasible[/]"
-    console.print(
-        f"start routing: {verdict}, robust slack s = {routing['slack']:+.3f} at the sources "
+    verdict = ("feasible", "green") if routing["feasible"] else ("infeasible", "red")
+    console.print(styled(
+        "start routing: ", verdict, f", robust slack s = {routing['slack']:+.3f} at the sources "
         f"(confidence {routing['confidence']:.2f}, z = {routing['z']:.2f})"
-    )
+    ))
     for flow in routing["flows"]:
         table = Table(title=f"flow {flow['flow']} (a_min {flow['a_min']:.2f})", title_justify="left")
         table.add_column("from")

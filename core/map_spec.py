@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
+
+from commsnav.core.strict_model import NumbersModel
 
 # Every number is finite and bounded (see docs/maps.md); lists are bounded so that building
 # the free space stays within seconds.
@@ -19,7 +21,7 @@ Locations = Annotated[dict[LocationName, Point], Field(max_length=1000)]
 Text = Annotated[str, Field(max_length=2000)]
 
 
-class _Strict(BaseModel):
+class _Strict(NumbersModel):  # numeric fields refuse booleans
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

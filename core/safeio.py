@@ -34,6 +34,7 @@ LIMITS = {
     "plan": 256 * MiB,
     "run.json": 64 * MiB,
     "log": 512 * MiB,
+    "key": 4096,
 }
 #: Largest occupancy-grid image, in pixels (a 4000 x 4000 ROS map: 200 m square at 5 cm).
 MAX_IMAGE_PIXELS = 16_000_000

@@ -6,13 +6,16 @@ its owner only). Copy the same file to the base station and every robot of the t
 
 from __future__ import annotations
 
+import contextlib
 import os
 import secrets
 import stat
+import tempfile
 from pathlib import Path
 
+from commsnav.core import safeio
 from commsnav.core.control.auth import KEY_SIZE
-from commsnav.core.errors import CommsnavError
+from commsnav.core.errors import CommsnavError, DataError
 
 
 class KeyFileError(CommsnavError):
@@ -23,38 +26,73 @@ class KeyFileError(CommsnavError):
         super().__init__(f"key file {path}: {detail}")
 
 
+_EXISTS = "already exists (a new key would lock out the robots holding it)"
+
+
 def new_key(path: Path) -> bytes:
     """Write a fresh random key to ``path`` (mode 0600); refuses to overwrite a file.
+
+    The key is written to a private temporary file in the same directory (``O_EXCL``, mode
+    0600) and fsynced, then hard-linked to ``path``, which fails if ``path`` exists: the key
+    file appears whole or not at all (a full disk leaves no empty key file behind).
 
     Raises:
         KeyFileError: the file exists or cannot be written.
     """
     key = secrets.token_bytes(KEY_SIZE)
+    path = Path(path)
+    if os.path.lexists(path):
+        raise KeyFileError(path, _EXISTS)
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    except FileExistsError:
-        raise KeyFileError(path, "already exists (a new key would lock out the robots holding it)") from None
-    except OSError as exc:
-        raise KeyFileError(path, f"cannot create: {exc.strerror}") from None
-    with os.fdopen(fd, "w") as fh:
-        fh.write(key.hex() + "\n")
-    os.chmod(path, 0o600)
+        safeio.refuse_pseudo(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:64]}.", suffix=".tmp", dir=path.parent or ".")
+    except (DataError, OSError) as exc:
+        raise KeyFileError(path, f"cannot create: {_detail(exc)}") from None
+    try:
+        try:
+            with os.fdopen(fd, "w", encoding="ascii") as fh:
+                fh.write(key.hex() + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o600)
+            os.link(tmp, path)
+        except FileExistsError:
+            raise KeyFileError(path, _EXISTS) from None
+        except OSError as exc:
+            raise KeyFileError(path, f"cannot write: {_detail(exc)}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
     return key
+
+
+def _detail(exc: Exception) -> str:
+    if isinstance(exc, DataError):
+        return exc.detail
+    if isinstance(exc, OSError):
+        return safeio.problem_of(exc)
+    return str(exc)
 
 
 def read_key(path: Path) -> tuple[bytes, str | None]:
     """Read a key file; returns the key and a warning if others may read the file.
 
+    The file is read with :func:`commsnav.core.safeio.read_text` (a regular file only, at
+    most ``safeio.LIMITS["key"]`` bytes): a FIFO, a device or a link to one is refused.
+
     Raises:
-        KeyFileError: missing, unreadable, or not 64 hexadecimal digits.
+        KeyFileError: missing, unreadable, not a regular file, too large, or not 64
+            hexadecimal digits.
     """
+    path = Path(path)
     try:
-        text = path.read_text(encoding="ascii").strip()
+        text = safeio.read_text(path, safeio.LIMITS["key"],
+                                missing="not found (commsnav deploy --new-key FILE writes one)").strip()
         mode = path.stat().st_mode
-    except FileNotFoundError:
-        raise KeyFileError(path, "not found (commsnav deploy --new-key FILE writes one)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise KeyFileError(path, f"cannot read: {exc}") from None
+    except DataError as exc:
+        raise KeyFileError(path, _detail(exc)) from None
+    except OSError as exc:
+        raise KeyFileError(path, f"cannot read: {_detail(exc)}") from None
     try:
         key = bytes.fromhex(text)
     except ValueError:

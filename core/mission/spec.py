@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from commsnav.core.mission.world_spec import KinematicsSpec, LocalisationSpec, MediumSpec, WorldSpec
+from commsnav.core.strict_model import NumbersModel
 
 # Every number is finite (allow_inf_nan=False on every model) and has a documented range;
 # the ranges are in the JSON Schema (commsnav schema) and in docs/missions.md ("Ranges").
@@ -31,7 +32,7 @@ MAX_SIMULATED_SECONDS = 86400.0  # a day
 MAX_STEPS = 1.0e7  # motion steps of one trial (duration / dt)
 
 
-class _Strict(BaseModel):
+class _Strict(NumbersModel):  # numeric fields refuse booleans
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

@@ -20,10 +20,12 @@ from __future__ import annotations
 import math
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
+
+from commsnav.core.strict_model import NumbersModel
 
 
-class _Strict(BaseModel):
+class _Strict(NumbersModel):  # numeric fields refuse booleans
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from commsnav.core.sim.systems import SystemName
+from commsnav.core.strict_model import NumbersModel
 
 MAX_POINTS = 100_000  # design points (times replicates) a sweep may have
 
 
-class _Strict(BaseModel):
+class _Strict(NumbersModel):  # numeric fields refuse booleans
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
