@@ -106,10 +106,10 @@ def simulate(
     else:
         print_summary(table)
         console.print(f"runs written to {root}")
-    _finish(result, root)
+    _finish(result, root, len(jobs))
 
 
-def _finish(result: PoolResult, root: Path) -> None:
+def _finish(result: PoolResult, root: Path, total: int) -> None:
     """Say how the run ended and exit with the code that says it."""
     failed = [m for m in result.metas if m.get("status") == "failed"]
     for meta in failed:
@@ -121,11 +121,15 @@ def _finish(result: PoolResult, root: Path) -> None:
             f"({'a bug in commsnav; the traceback is' if bug else 'recorded'} in its run.json)",
             "internal error" if bug else "error",
         )
-    if result.interrupted:
-        skipped = f"; {len(result.not_started)} trial(s) not started" if result.not_started else ""
-        err_console.print(f"interrupted: kept the {len(result.metas)} trial logs written so far in "
-                          f"{root}{skipped}")
-        raise typer.Exit(interrupts.exit_code())
+    signalled = [m for m in result.metas if m.get("status") == "interrupted"]
+    if result.interrupted or signalled:
+        # the counts are read from the disk: a trial stopped before its log began has none
+        logged = sum(1 for _ in root.glob("*/trial-*/log.csv"))
+        never = total - logged
+        skipped = f"; {never} trial(s) not started" if never else ""
+        err_console.print(f"interrupted: kept the {logged} trial logs written so far in {root}{skipped}")
+        codes = [int((m.get("error") or {}).get("exit_code", 0)) for m in signalled]
+        raise typer.Exit(interrupts.exit_code(max([c for c in codes if c > 128], default=130)))
     if failed:
         codes = [int((m.get("error") or {}).get("exit_code", 1)) for m in failed]
         raise typer.Exit(1 if 1 in codes else max(codes))

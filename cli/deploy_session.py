@@ -110,7 +110,8 @@ def finish(result: RunResult, out: Path) -> None:
             + ", ".join(f"{r} {v:.2f} s" if v is not None else f"{r} -" for r, v in times.items()),
             highlight=False,
         )
-    if result.status == "interrupted":
+    if result.status == "interrupted" or interrupts.received():
+        # a signal ends the command with 128 + its number, also when the team stopped cleanly on it
         err_console.print(f"interrupted: motors stopped, log kept in {out}")
         raise typer.Exit(interrupts.exit_code())
     if result.status == "failed":

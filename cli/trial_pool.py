@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -105,20 +108,22 @@ class _Running:
 def _parallel(jobs: list[TrialJob], workers: int, on_start: Callable[[TrialJob], None],
               on_done: Callable[[dict[str, Any]], None]) -> PoolResult:
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["commsnav.runlog.trials"])
+    ctx.set_forkserver_preload(["commsnav.cli.worker_boot", "commsnav.runlog.trials"])
     result = PoolResult()
     pending = list(jobs)
     running: list[_Running] = []
     try:
+        _start_server(ctx)
         while pending or running:
             while pending and len(running) < workers:
-                job = pending.pop(0)
-                reader, writer = ctx.Pipe(duplex=False)
-                process = ctx.Process(target=_worker, args=(job, writer), daemon=True,
-                                      name=f"trial-{job.system}-{job.trial}")
-                process.start()
-                writer.close()
-                running.append(_Running(job, process, reader))
+                with _signals_held():  # a started worker is always in `running`, to be stopped
+                    job = pending.pop(0)
+                    reader, writer = ctx.Pipe(duplex=False)
+                    process = ctx.Process(target=_worker, args=(job, writer), daemon=True,
+                                          name=f"trial-{job.system}-{job.trial}")
+                    process.start()
+                    writer.close()
+                    running.append(_Running(job, process, reader))
                 on_start(job)
             wait([r.conn for r in running] + [r.process.sentinel for r in running], timeout=POLL)
             for r in [r for r in running if _collect(r)]:
@@ -147,6 +152,52 @@ def _parallel(jobs: list[TrialJob], workers: int, on_start: Callable[[TrialJob],
     return result
 
 
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Within the block SIGINT and SIGTERM wait; they are delivered when it ends.
+
+    Starting a worker and recording it are one step: a signal between the two would leave a
+    worker that nobody stops (it would run its trial to the end).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, interrupts.SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _start_server(ctx: Any) -> None:
+    """Start the fork server (and resource tracker) with SIGINT ignored, and wait until it forks.
+
+    A disposition of ``SIG_IGN`` survives ``exec``, and a Python that starts with SIGINT ignored
+    keeps it so: a Ctrl-C to the process group while the server starts cannot kill it with a
+    traceback. Signals to this process wait only while the server is spawned (an instant). A
+    first process that does nothing then waits, interruptibly, until the server has imported
+    its preload modules, so that starting a worker later is only a fork (short enough to hold
+    signals across, see :func:`_signals_held`).
+    """
+    from multiprocessing import forkserver
+
+    with _signals_held():
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            forkserver.ensure_running()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+    ready = ctx.Process(target=_ready, daemon=True, name="forkserver-ready")
+    ready.start()
+    ready.join()
+
+
+def _ready() -> None:
+    """A worker that does nothing: its start shows the fork server is ready."""
+
+
 def _collect(r: _Running) -> bool:
     """Read the worker's answer if there is one; True once the worker is done."""
     if r.answer is None:
@@ -168,11 +219,18 @@ def _meta_of(r: _Running) -> dict[str, Any]:
     if "meta" in answer:
         meta: dict[str, Any] = answer["meta"]
         return meta
-    error = answer.get("error") or {
-        "type": "WorkerDied", "message": f"the worker process exited with code {r.process.exitcode}",
-        "exit_code": 1,
-    }
+    error = answer.get("error") or _death(r.process.exitcode)
     return record_failure(r.job, error)
+
+
+def _death(exitcode: int | None) -> dict[str, Any]:
+    """Why a worker that gave no answer ended: a signal (not a bug), or a crash (a bug)."""
+    if exitcode is not None and exitcode < 0:
+        name = signal.Signals(-exitcode).name if -exitcode in signal.valid_signals() else str(-exitcode)
+        return {"type": "Signal", "message": f"the worker process was stopped by {name} before it answered",
+                "exit_code": 128 - exitcode}
+    return {"type": "WorkerDied", "message": f"the worker process exited with code {exitcode}",
+            "exit_code": 1}
 
 
 def record_failure(job: TrialJob, error: dict[str, Any]) -> dict[str, Any]:
@@ -185,7 +243,7 @@ def record_failure(job: TrialJob, error: dict[str, Any]) -> dict[str, Any]:
             meta = stored
     except CommsnavError:
         pass
-    status = "interrupted" if error.get("exit_code") == 130 else "failed"
+    status = "interrupted" if int(error.get("exit_code", 1)) > 128 else "failed"
     meta.update(status=status, error=error)
     if path.parent.is_dir():
         try:

@@ -4,21 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
 import time
 from pathlib import Path
 
+from hostile_kit import alive as _alive
+from hostile_kit import descendants as _descendants
 from hostile_kit import spawn, stuck_mission
-
-
-def _wait_for(predicate, timeout=60.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.2)
-    return False
+from hostile_kit import wait_for as _wait_for
 
 
 def _rows_logged(log: Path, at_least: int = 50) -> bool:
@@ -26,29 +19,6 @@ def _rows_logged(log: Path, at_least: int = 50) -> bool:
         return log.read_text().count("\n") > at_least
     except OSError:
         return False
-
-
-def _descendants(pid: int) -> set[int]:
-    parents: dict[int, int] = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                parents[int(entry)] = int(open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                pass
-    found, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in parents.items() if p in frontier} - found
-        found |= frontier
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _check_trial(trial: Path) -> dict:
