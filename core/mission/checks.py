@@ -99,8 +99,13 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
         return float(by_id[rid].radius)
 
     if spec.task.goals is not None:
+        first_goal: dict[str, int] = {}
         for g, goal in enumerate(spec.task.goals):
             radius = task_robot(f"task.goals[{g}].robot", goal.robot)
+            if goal.robot in first_goal:  # a robot ends in one place: one goal each
+                raise MissionError(path, f"task.goals[{g}].robot", f"robot '{goal.robot}' has a goal "
+                                   f"already (task.goals[{first_goal[goal.robot]}]); one goal each")
+            first_goal[goal.robot] = g
             place(f"task.goals[{g}].at", goal.at, radius)
     if spec.task.patrol is not None:
         patrol = spec.task.patrol

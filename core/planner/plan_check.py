@@ -9,7 +9,9 @@ hand. Before it is used it must be the plan of this mission, and be a plan at al
 * sound in itself: times finite, starting at 0 and increasing; every formation finite, every
   robot's disc in free space at every waypoint and along every move, robots apart, static
   robots at their starts; routing shares in [0, 1] with every robot's shares summing to at
-  most 1.
+  most 1;
+* complete: every goal robot ends within its goal's tolerance, and a patrol robot's route
+  comes within the patrol's tolerance of every location of the sequence.
 """
 
 from __future__ import annotations
@@ -124,4 +126,42 @@ def _unsound(plan: Plan, mission: Mission) -> str | None:
         w, i, j = (int(v) for v in np.argwhere(close)[0])
         return (f"robots '{mission.ids[i]}' and '{mission.ids[j]}' overlap at waypoint {w} "
                 f"({gaps[w, i, j]:.3f} m apart, their radii add up to {radii[i] + radii[j]:.3f} m)")
+    return _task_undone(forms, mission)
+
+
+def _task_undone(forms: np.ndarray, mission: Mission) -> str | None:
+    """How the plan fails the mission's task, or None when it completes it.
+
+    A goal robot must end within its goal's tolerance; a patrol robot's route (straight moves
+    between its waypoints) must come within the patrol's tolerance of every location.
+    """
+    task = mission.spec.task
+    index = {rid: i for i, rid in enumerate(mission.ids)}
+    for g, goal in enumerate(task.goals or []):
+        end = forms[-1, index[goal.robot]]
+        miss = float(np.linalg.norm(end - np.asarray(mission.point(goal.at))))
+        if not miss <= goal.tolerance:
+            return (f"robot '{goal.robot}' ends {miss:.3f} m from task.goals[{g}] {goal.at!r}, "
+                    f"outside its tolerance {goal.tolerance} m (short by {miss - goal.tolerance:.3f} m): "
+                    "the plan does not complete the task")
+    if task.patrol is not None:
+        route = forms[:, index[task.patrol.robot]]
+        for s, name in enumerate(task.patrol.sequence):
+            miss = _distance_to_route(np.asarray(mission.point(name)), route)
+            if not miss <= task.patrol.tolerance:
+                return (f"robot '{task.patrol.robot}' passes no nearer than {miss:.3f} m to "
+                        f"task.patrol.sequence[{s}] '{name}', outside the tolerance "
+                        f"{task.patrol.tolerance} m: the plan does not complete the patrol")
     return None
+
+
+def _distance_to_route(point: np.ndarray, route: np.ndarray) -> float:
+    """Distance from a point to a piecewise-straight route of waypoints (N, 2)."""
+    if len(route) == 1:
+        return float(np.linalg.norm(point - route[0]))
+    a, b = route[:-1], route[1:]
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
+    nearest = a + t[:, None] * ab
+    return float(np.min(np.linalg.norm(nearest - point, axis=1)))
