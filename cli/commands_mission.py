@@ -180,7 +180,7 @@ def schema(
     model = SweepSpec if sweep else MissionSpec
     text = json.dumps(model.model_json_schema(), indent=2)
     if output is None:
-        typer.echo(text)
+        common.print_text(text)
     else:
         common.write_text(output, text + "\n")
         console.print(f"wrote {output}")

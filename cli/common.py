@@ -15,19 +15,21 @@ import typer
 from rich.console import Console
 from rich.text import Text
 
-from commsnav.cli import interrupts
+from commsnav.cli import interrupts, streams
 from commsnav.core import safeio
 from commsnav.core.errors import CommsnavError, DataError, InfeasibleError, MissionError, PlanningError
 from commsnav.runlog import safewrite
 from commsnav.runlog.files import to_jsonable
 
 # Tables stay readable when output is piped or captured (rich would assume 80 columns).
-_WIDTH = None if sys.stdout.isatty() else 150
+_WIDTH = None if streams.is_tty(sys.stdout) else 150
 # Text from missions, plans, logs and sweep files is printed as it is: the consoles never read
 # rich markup ("[/bold]") or emoji codes (":abc:") in what they print. Styling is explicit,
 # with rich Text (styled()).
-console = Console(width=_WIDTH, markup=False, emoji=False)
-err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 150, markup=False, emoji=False)
+# stdout's write errors are bad input (exit 2), a broken pipe ends quietly (cli/streams.py).
+console = Console(file=streams.stdout, width=_WIDTH, markup=False, emoji=False)
+err_console = Console(stderr=True, width=None if streams.is_tty(sys.stderr) else 150, markup=False,
+                      emoji=False)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -67,26 +69,44 @@ def run_guarded(app: typer.Typer, argv: list[str] | None = None) -> int:
 
     Usage errors are handled by typer itself (exit code 2); ``CommsnavError`` propagates out
     of the app and is reported here; an ``OSError`` naming a file (a full disk, a read-only
-    directory) is bad input too (exit 2). SIGTERM is handled like Ctrl-C
+    directory) is bad input too (exit 2), and so is a stdout that cannot be written (full,
+    closed, or an encoding that cannot show the text); a broken pipe ends the command quietly
+    with 141 (:mod:`commsnav.cli.streams`). SIGTERM is handled like Ctrl-C
     (:mod:`commsnav.cli.interrupts`): exit 143 instead of 130.
     """
+    streams.forgiving_stderr()
     with interrupts.handled():
+        code = _run(app, argv)
         try:
-            app(args=argv, prog_name="commsnav")
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-            return interrupts.exit_code() if code == EXIT_INTERRUPTED else code
-        except CommsnavError as exc:
-            return report_error(exc)
-        except KeyboardInterrupt:
-            err_console.print("interrupted")
-            return interrupts.exit_code()
-        except OSError as exc:
-            if exc.filename is None or os.environ.get("COMMSNAV_DEBUG"):
-                return _internal_error(exc)
-            return report_error(DataError(exc.filename, 0, exc.strerror or type(exc).__name__))
-        except Exception as exc:  # a bug: say so briefly, keep the traceback in a file
+            streams.flush_stdout()
+        except (BrokenPipeError, streams.PipeClosed):
+            return streams.quiet_broken_pipe()
+        except CommsnavError as exc:  # what stayed buffered could not be written
+            failed = report_error(exc)
+            return code or failed
+    return code
+
+
+def _run(app: typer.Typer, argv: list[str] | None) -> int:
+    """The app's exit code, every known error reported (see :func:`run_guarded`)."""
+    try:
+        app(args=argv, prog_name="commsnav")
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        return interrupts.exit_code() if code == EXIT_INTERRUPTED else code
+    except (BrokenPipeError, streams.PipeClosed):
+        return streams.quiet_broken_pipe()
+    except CommsnavError as exc:
+        return report_error(exc)
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        return interrupts.exit_code()
+    except OSError as exc:
+        if exc.filename is None or os.environ.get("COMMSNAV_DEBUG"):
             return _internal_error(exc)
+        return report_error(DataError(exc.filename, 0, exc.strerror or type(exc).__name__))
+    except Exception as exc:  # a bug: say so briefly, keep the traceback in a file
+        return _internal_error(exc)
     return EXIT_OK
 
 
@@ -141,7 +161,12 @@ def check_finite(value: float | None) -> float | None:
 
 def print_json(value: Any) -> None:
     """Print a value as JSON on stdout (nothing else goes to stdout with --json)."""
-    typer.echo(json.dumps(to_jsonable(value), indent=2))
+    print_text(json.dumps(to_jsonable(value), indent=2))
+
+
+def print_text(text: str) -> None:
+    """Print text on stdout as it is, followed by a newline (errors: cli/streams.py)."""
+    streams.stdout.write(text + "\n")
 
 
 def output_path(value: str | Path) -> Path:
