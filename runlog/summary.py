@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+UNFINISHED = ("failed", "interrupted")  # run.json statuses of trials that did not finish
+
 
 def _mean_sd(values: list[float]) -> tuple[float, float]:
     vals = [v for v in values if v is not None and math.isfinite(v)]
@@ -23,7 +25,8 @@ def summarise(metas: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         by_system[meta["system"]].append(meta)
     table: dict[str, dict[str, Any]] = {}
     for system, runs in sorted(by_system.items()):
-        done = [r["outcome"] for r in runs if r.get("outcome")]
+        # a trial that failed or was interrupted is not finished, even with an outcome recorded
+        done = [r["outcome"] for r in runs if r.get("outcome") and r.get("status") not in UNFINISHED]
         flows = [f for o in done for f in o["flows"]]
         table[system] = {
             "trials": len(runs),
