@@ -204,10 +204,25 @@ def _finish(
         space = MultiPolygon(polys) if polys else Polygon()
     edges = boundary_segments(space, tolerance)
     walls = np.vstack([edges, thin]) if len(thin) else edges
-    weights = np.concatenate([np.full(len(edges), 0.5), np.ones(len(thin))])
+    # a thin wall counts once, as its segment: the edges of the slot cut around it do not count
+    edge_weights = np.where(_around_thin_walls(edges, thin), 0.0, 0.5)
+    weights = np.concatenate([edge_weights, np.ones(len(thin))])
     shapely.prepare(space)
     locs = {k: (float(v[0]), float(v[1])) for k, v in locations.items()}
     return Map(name, space, walls, weights, locs, note)
+
+
+def _around_thin_walls(edges: FloatArray, thin: FloatArray) -> np.ndarray:
+    """Which free-space edges border the slot cut around a thin wall (midpoint within its half-thickness)."""
+    if len(edges) == 0 or len(thin) == 0:
+        return np.zeros(len(edges), dtype=bool)
+    mid = (edges[:, :2] + edges[:, 2:]) / 2.0
+    a, ab = thin[:, :2], thin[:, 2:] - thin[:, :2]
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    t = np.clip(np.einsum("eij,ij->ei", mid[:, None, :] - a[None], ab) / length2, 0.0, 1.0)
+    nearest = a[None] + t[..., None] * ab[None]
+    gap = np.linalg.norm(mid[:, None, :] - nearest, axis=2).min(axis=1)
+    return np.asarray(gap <= THIN_WALL_THICKNESS / 2 + 1e-6)
 
 
 def nearest_wall(walls: FloatArray, x: FloatArray) -> tuple[float, FloatArray]:
