@@ -72,3 +72,16 @@ def test_two_goals_for_one_robot_are_refused(run_cli, tmp_path):
     data["task"]["goals"] = [goal, {**goal, "at": "west"}]
     res = run_cli("validate", write_mission(tmp_path / "m.yaml", data))
     refused(res, "task.goals[1].robot", "has a goal already (task.goals[0])")
+
+
+@pytest.mark.parametrize(("key", "value", "word"), [
+    ("confidence", 0.8, "confidence"), ("a_min", 0.11, "a_min"),
+])
+def test_ignore_digest_still_refuses_a_plan_for_other_flows(run_cli, tmp_path, tee_plan, key, value, word):
+    data = mission_data()
+    assert data["flows"][0].get(key) != value
+    data["flows"][0][key] = value
+    mission = write_mission(tmp_path / "other.yaml", data)
+    res = run_cli("simulate", mission, "--plan", tee_plan, "--ignore-digest", "--duration", "0.5",
+                  "-o", tmp_path / "out")
+    refused(res, "the plan does not fit this mission", "flows[0]", f"{word} {value}")
