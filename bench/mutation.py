@@ -119,6 +119,10 @@ TARGETS: dict[str, list[str]] = {
     "core/kinematics.py": ["tests/drivers/test_kinematics.py"],
     "core/control/configs.py": ["tests/core/control/test_configs.py",
                                 "tests/core/control/test_obstacle_margin.py"],
+    "runlog/summary.py": ["tests/runlog/test_summary.py"],
+    "runlog/trials.py": ["tests/runlog/test_trial_seeds.py"],
+    "deploy/base_station.py": ["tests/deploy/test_base_station.py"],
+    "cli/streams.py": ["tests/hostile/test_streams.py"],
 }
 
 

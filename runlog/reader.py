@@ -211,11 +211,14 @@ def _lines(path: Path, what: str) -> list[str]:
 def _rows(path: Path, lines: list[str], required: list[str]) -> tuple[list[str], list[list[str]]]:
     """Header and rows of a CSV, every row with as many fields as the header."""
     reader = csv.reader(lines)
-    header = next(reader)
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise DataError(path, 1, f"missing column(s) {', '.join(missing)} (header: {','.join(header)})")
-    rows = list(reader)
+    try:  # csv.Error: a field over csv.field_size_limit() characters (a 10 MB line), a stray quote
+        header = next(reader)
+        missing = [c for c in required if c not in header]
+        if missing:
+            raise DataError(path, 1, f"missing column(s) {', '.join(missing)} (header: {','.join(header)})")
+        rows = list(reader)
+    except csv.Error as exc:
+        raise DataError(path, reader.line_num, f"not a CSV row of a commsnav log: {exc}") from None
     for i, row in enumerate(rows):
         if len(row) != len(header):
             raise DataError(path, i + 2, f"expected {len(header)} fields, found {len(row)}")

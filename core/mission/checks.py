@@ -19,8 +19,10 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
     Checks: unique robot ids, at least one access point, flows between existing and distinct
     robots and no flow twice (nor two flows with the same log label), starts in free space
     and not overlapping, task robots exist and can move, goals
-    and locations exist and lie in free space, events name existing robots and places.
+    and locations exist and lie in free space, events name existing robots and places, a
+    controller round is a whole number of motion steps.
     """
+    check_controller_rate(spec, path)
     ids = [r.id for r in spec.robots]
     by_id = {r.id: r for r in spec.robots}
     seen: dict[str, int] = {}
@@ -118,3 +120,27 @@ def check_mission(spec: MissionSpec, the_map: Map, path: Path) -> None:
         trigger = event.trigger
         if hasattr(trigger, "at_point"):
             place(f"simulation.events[{e}].trigger.at_point", trigger.at_point, 0.0)
+
+
+ROUND_TOL = 1e-9  # relative: a controller period this close to whole motion steps is whole
+
+
+def check_controller_rate(spec: MissionSpec, path: Path) -> None:
+    """Raise MissionError unless a controller round is a whole number of motion steps.
+
+    The simulator runs a round every ``1 / (controller.rate_hz * simulation.dt)`` motion steps
+    and cannot run one between two steps, so a rate it would round is refused, naming the
+    nearest rates it honours exactly (``1 / (k * dt)`` for whole k).
+    """
+    dt = spec.simulation.dt
+    steps = 1.0 / (spec.controller.rate_hz * dt)
+    k = round(steps)
+    if k >= 1 and abs(steps - k) <= ROUND_TOL * steps:
+        return
+    near = sorted({max(1, int(np.floor(steps))), int(np.ceil(steps))})
+    rates = " or ".join(f"{1.0 / (n * dt):.6g} Hz ({n} step{'s' if n > 1 else ''})" for n in near)
+    raise MissionError(
+        path, "controller.rate_hz",
+        f"{spec.controller.rate_hz:g} Hz is {steps:.4g} motion steps of simulation.dt = {dt:g} s per "
+        f"round; a round is a whole number of steps: give {rates}",
+    )

@@ -15,6 +15,8 @@ from commsnav.core.sim.systems import SystemName
 from commsnav.core.strict_model import NumbersModel
 
 MAX_POINTS = 100_000  # design points (times replicates) a sweep may have
+# seeds are signed 64-bit integers (simulate --seed); seed + replicates - 1 must be one too
+SEED_MAX = 2**63 - 1 - 1000
 
 
 class _Strict(NumbersModel):  # numeric fields refuse booleans
@@ -53,7 +55,7 @@ class SweepSpec(_Strict):
     systems: list[SystemName] = Field(default=["hybrid"], min_length=1, description="Systems to run.")
     trials: int = Field(default=10, ge=1, le=10_000, description="Trials per point and system.")
     seed: int = Field(
-        default=0, ge=0,
+        default=0, ge=0, le=SEED_MAX,
         description="Seed of the design, the plans and the trials (as commsnav simulate --seed).",
     )
     replicates: int = Field(

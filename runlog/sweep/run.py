@@ -188,19 +188,28 @@ def run_sweep(sweep: Sweep, points: list[LoadedPoint], root: Path, engine: Engin
             store.save_failure(lp.point, task.system, task.trial, reason)
             tell(1, f"{_name(task)}: failed")
 
+    broken = False  # an error ended the sweep: sweep.json says "failed", never "running"
     try:
         run_tasks(engine, run_task, first, on_result, on_failure)
     except KeyboardInterrupt:
         outcome.interrupted = True
         raise
+    except BaseException:
+        broken = True
+        raise
     finally:
-        _write_results(sweep, store, points, outcome)
-        outcome.wall_time = time.perf_counter() - started
-        run_info.update(finished=_now(), wall_time=outcome.wall_time, ran=outcome.ran,
-                        resumed=outcome.resumed)
-        store.save_record(status="interrupted" if outcome.interrupted else "finished",
-                          point_status=outcome.points, trial_status=outcome.trials,
-                          failed=[{"task": t, "reason": r} for t, r in outcome.failed])
+        try:
+            _write_results(sweep, store, points, outcome)
+        except BaseException:
+            broken = True
+            raise
+        finally:
+            outcome.wall_time = time.perf_counter() - started
+            run_info.update(finished=_now(), wall_time=outcome.wall_time, ran=outcome.ran,
+                            resumed=outcome.resumed)
+            status = "interrupted" if outcome.interrupted else "failed" if broken else "finished"
+            store.save_record(status=status, point_status=outcome.points, trial_status=outcome.trials,
+                              failed=[{"task": t, "reason": r} for t, r in outcome.failed])
     return outcome
 
 

@@ -28,7 +28,7 @@ SETTINGS = {  # every value distinct from its default and from the others
     "controller.relay_utility": 0.25,
     "controller.rates": "learnt",
     "controller.rate_memory": 3.0,
-    "controller.rate_hz": 8.0,
+    "controller.rate_hz": 5.0,  # whole motion steps of simulation.dt (4 of 0.05 s)
     "controller.rate_prior": 0.5,
     "controller.rssi_prior": True,
     "planner.clearance": 0.09,
@@ -62,8 +62,8 @@ def test_every_controller_setting_reaches_its_parameter():
         np.testing.assert_array_equal(c.waypoints, schedule.formations[:, i, :])
         np.testing.assert_array_equal(c.times, schedule.times)
         assert c.learning is not None
-        assert c.learning.memory == pytest.approx(3.0 * 8.0)  # seconds x rounds per second
-        assert c.learning.prior_weight == pytest.approx(0.5 * 24.0)
+        assert c.learning.memory == pytest.approx(3.0 * 5.0)  # seconds x rounds per second
+        assert c.learning.prior_weight == pytest.approx(0.5 * 15.0)
         assert c.learning.ratio_at_dbm is not None
     assert [c.nav.v_max for c in configs][1:] == [0.35, 0.45]
     assert [c.static for c in configs] == [True, False, False]  # the access point stays
