@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Discriminator, Field, Tag, model_validator
 
 from commsnav.core.strict_model import NumbersModel
 
@@ -13,8 +13,19 @@ from commsnav.core.strict_model import NumbersModel
 COORDINATE_LIMIT = 1.0e5
 Coordinate = Annotated[float, Field(ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT)]
 Point = tuple[Coordinate, Coordinate]
-Shape = Annotated[list[Coordinate], Field(min_length=4, max_length=4)] | Annotated[
-    list[Point], Field(min_length=3, max_length=10_000)
+
+
+def _shape_kind(value: Any) -> str:
+    """A shape is a polygon when its first item is a point (a list), else a box of 4 numbers."""
+    first = value[0] if isinstance(value, list | tuple) and value else None
+    return "polygon" if isinstance(first, list | tuple) else "box"
+
+
+# one kind per shape, told by its first item, so an error is reported in that kind's terms
+Shape = Annotated[
+    Annotated[Annotated[list[Coordinate], Field(min_length=4, max_length=4)], Tag("box")]
+    | Annotated[Annotated[list[Point], Field(min_length=3, max_length=10_000)], Tag("polygon")],
+    Discriminator(_shape_kind),
 ]
 LocationName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[^\x00-\x1f\x7f]+$")]
 Locations = Annotated[dict[LocationName, Point], Field(max_length=1000)]

@@ -210,11 +210,14 @@ def load_map(path: Path) -> tuple[Map, bytes]:
     return _load_map(path, _read(_DISK, path, "file not found", "map"), _DISK)
 
 
+GRID_ONLY = ("resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
+
+
 def _load_map(path: Path, raw: bytes, source: _Source) -> tuple[Map, bytes]:
     from commsnav.core.map_spec import GridMapSpec, PolygonMapSpec
 
     data = parse_yaml(raw, path)
-    if "image" in data:
+    if "image" in data or any(k in data for k in GRID_ONLY):  # a grid map, even without its image
         grid: GridMapSpec = validate(GridMapSpec, data, path)
         image_path = source.locate(path, grid.image)
         occupancy, image_bytes = _read_occupancy(source, image_path, grid.negate, path)

@@ -67,3 +67,27 @@ def test_a_10_mb_csv_line_is_a_broken_log(run_cli, run_copy, tmp_path):
     lines[2] = "x" * (10 * 1024 * 1024)
     log.write_text("\n".join(lines))
     refused(run_cli("report", run_copy, "-o", tmp_path / "rep"), "log.csv:3", "field larger than field limit")
+
+
+def _with_map(tmp_path, text):
+    the_map = tmp_path / "map.yaml"
+    the_map.write_text(text)
+    data = mission_data()
+    data["map"] = str(the_map)
+    return write_mission(tmp_path / "m.yaml", data)
+
+
+def test_a_grid_map_without_its_image_is_reported_as_a_missing_image(run_cli, tmp_path):
+    mission = _with_map(tmp_path, "resolution: 0.05\norigin: [0, 0, 0]\n")
+    flat = refused(run_cli("validate", mission), "image: required key is missing")
+    assert "unknown key 'resolution'" not in flat
+
+
+@pytest.mark.parametrize(("shape", "where"), [
+    ("[[0, 0], [10, 0], [10, .nan], [0, 10]]", "free[0][2][1]"),
+    ("[0, 0, .inf, 10]", "free[0][2]"),
+])
+def test_a_non_finite_vertex_is_shown_where_it_is(run_cli, tmp_path, shape, where):
+    mission = _with_map(tmp_path, f"free:\n  - {shape}\n")
+    flat = refused(run_cli("validate", mission), where, "finite number")
+    assert "got a list" not in flat
