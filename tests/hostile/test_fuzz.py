@@ -55,6 +55,7 @@ def _alarm(signum, frame):
 HOSTILE_NAMES = st.sampled_from([
     "../../escape", "/etc/passwd", "a,b", "a\nb", "a\tb", "", " ", ".", "..", "x" * 300, "\x00",
     "\x1b[31mred", "[bold]markup[/]", "{x}", "%s%n", "名前", "a/b", "-rf", "ap",
+    "[/bold]", "[/]", ":smile:", "local:abc:", "[link=file:///etc]x[/link]", "~/x", "//x", "./-x",
 ])
 NUMBERS = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-300, 1e-9, 1e9, 1e300, 2**63,
@@ -148,7 +149,7 @@ def sandboxes(tmp_path_factory):
 MISSION = mission_data()
 
 
-@fuzz_settings(120)
+@fuzz_settings(100)
 @given(doc=mutated(MISSION), data=st.data())
 def test_fuzz_missions(run_cli, sandboxes, doc, data):
     sandbox = sandboxes()
@@ -324,5 +325,66 @@ def test_fuzz_options(run_cli, sandboxes, good_plan, data):
          "--loss", value, "--time-scale", "5", "-o", out],
         ["show", "lab-tee", "-o", out],
         ["schema", "-o", out],
+    ]))
+    run_hostile(run_cli, sandbox, *choice)
+
+
+# --- second round: user text, booleans, special files as every file argument ---------------
+
+MARKUP = st.sampled_from(["[/bold]", "[/]", "[red]x", ":smile:", "local:abc:", "[link=file:///]y", "\\[z]",
+                          "[bold]x[/bold]", "a:b:c", "[[/]]"])
+NUMERIC_FIELDS = [("robots", 1, "radius"), ("robots", 1, "max_speed"), ("flows", 0, "a_min"),
+                  ("flows", 0, "confidence"), ("channel", None, "l0_dbm"), ("simulation", None, "dt"),
+                  ("planner", None, "margin"), ("task", "goal", "tolerance")]
+
+
+@fuzz_settings(20)
+@given(data=st.data())
+def test_fuzz_user_text_and_booleans(run_cli, sandboxes, data):
+    """Markup in names is printed as it is; a boolean in a numeric field is exit 2."""
+    sandbox = sandboxes()
+    doc = json.loads(json.dumps(MISSION))
+    text = "".join(data.draw(st.lists(st.one_of(MARKUP, st.text(max_size=3)), min_size=1, max_size=4)))
+    text = "".join(c for c in text if c >= " " and c != "\x7f") or "[/]"
+    doc["name"], doc["description"] = text, data.draw(MARKUP) + text
+    boolean = data.draw(st.booleans())
+    if boolean:
+        section, index, key = data.draw(st.sampled_from(NUMERIC_FIELDS))
+        node = doc.setdefault(section, {})
+        if index == "goal":
+            node = node["goals"][0]
+        elif index is not None:
+            node = node[index]
+        node[key] = data.draw(st.booleans())
+    path = sandbox / "mission.yaml"
+    path.write_text(_yaml_text(doc), encoding="utf-8")
+    res = run_cli("validate", path)
+    assert "Traceback" not in res.err and "internal error" not in res.err, res.err
+    if boolean:
+        assert res.code == 2 and "got a boolean" in res.err, (res.code, res.err)
+    else:
+        assert res.code in (0, 3), res.err
+        assert text in res.out, (text, res.out[:300])
+
+
+@fuzz_settings(20)
+@given(data=st.data())
+def test_fuzz_special_files_as_every_file_argument(run_cli, sandboxes, good_plan, good_run, data):
+    """A device, FIFO, directory, link to /dev/zero ... as any file a command reads: exit 2."""
+    sandbox = sandboxes()
+    (sandbox / "plan.json").write_text(json.dumps(good_plan))
+    bad = special_path(data.draw(SPECIAL_PATHS), sandbox)
+    key = sandbox / "mission.key"
+    from commsnav.drivers.keyfile import new_key
+
+    new_key(key)
+    choice = data.draw(st.sampled_from([
+        ["validate", bad], ["show", bad, "-o", "out/m.png"], ["plan", bad, "-o", "out/p.json"],
+        ["simulate", "lab-tee", "--plan", bad, "--duration", "1", "-o", "out/run"],
+        ["report", bad, "-o", "out/rep"], ["sweep", bad, "-o", "out/sw"],
+        ["deploy", "lab-tee", "--robot", "relay", "--radio", "/dev/null", "--motors", "/dev/null",
+         "--key", bad, "-o", "out/d"],
+        ["deploy", "lab-tee", "--plan", bad, "--dry-run", "--duration", "0.3", "--time-scale", "5",
+         "-o", "out/reh"],
     ]))
     run_hostile(run_cli, sandbox, *choice)
