@@ -92,6 +92,8 @@ def sweep(
 def _check_points(loaded: Sweep, show: bool) -> list[LoadedPoint]:
     columns = (TextColumn("checking points"), BarColumn(), MofNCompleteColumn())
     big = show and len(loaded.points) >= CHECK_BAR_FROM
+    if big and not err_console.is_terminal:  # a bar is drawn on a terminal only: say what takes the time
+        err_console.print(f"checking {len(loaded.points)} points (loading and checking each one's mission)")
     with Progress(*columns, console=err_console, transient=True, disable=not big) as bar:
         task = bar.add_task("points", total=len(loaded.points))
         return load_points(loaded, lambda _: bar.advance(task))

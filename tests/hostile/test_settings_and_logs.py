@@ -91,3 +91,11 @@ def test_a_non_finite_vertex_is_shown_where_it_is(run_cli, tmp_path, shape, wher
     mission = _with_map(tmp_path, f"free:\n  - {shape}\n")
     flat = refused(run_cli("validate", mission), where, "finite number")
     assert "got a list" not in flat
+
+
+def test_a_big_sweep_says_it_is_checking_when_no_bar_can_be_drawn(run_cli, tmp_path):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(yaml.safe_dump({"mission": "lab-tee", "parameters": {"planner.margin": [True] * 60},
+                                     "systems": ["hybrid"], "trials": 1}))
+    res = run_cli("sweep", sweep, "-o", tmp_path / "out")
+    assert res.code == 2 and "checking 60 points" in res.err, res.err
