@@ -95,7 +95,7 @@ def validate(
 def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
     spec = mission.spec
     m = info["map"]
-    console.print(f"[bold]{spec.name}[/]  {spec.description}")
+    console.print(common.styled((spec.name, "bold"), "  ", spec.description))
     console.print(
         f"map {m['name']}: {m['size_m'][0]:.1f} x {m['size_m'][1]:.1f} m, "
         f"{m['free_area_m2']:.1f} m^2 free, locations: {', '.join(m['locations']) or '-'}"
@@ -149,13 +149,15 @@ def _print_summary(mission: Mission, info: dict[str, Any]) -> None:
 
 def show(
     mission: MissionArg,
-    output: Annotated[Path, typer.Option("-o", "--output", help="PNG file to write.")] = Path("mission.png"),
+    output: Annotated[Path, typer.Option("-o", "--output", parser=common.output_path,
+                     help="PNG file to write.")] = Path("mission.png"),
 ) -> None:
     """Draw a mission: map, locations, robots by role, the task and the start links."""
     from commsnav.cli import draw
 
     safewrite.check_target(output)
     loaded = load_mission(mission)
+    common.refuse_overlap({"-o": output}, {"mission file": Path(loaded.source)})
     fig, ax = draw.new_figure(loaded.map)
     if loaded.map.grid is not None:  # raw and cleaned side by side
         import matplotlib.pyplot as plt
@@ -205,7 +207,8 @@ def _draw_raw(ax: Any, mission: Mission) -> None:
 
 def schema(
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="Write to a file instead of stdout.")
+        Path | None, typer.Option("-o", "--output", parser=common.output_path,
+                     help="Write to a file instead of stdout.")
     ] = None,
     sweep: Annotated[bool, typer.Option("--sweep", help="The schema of sweep files instead.")] = False,
 ) -> None:
@@ -215,7 +218,7 @@ def schema(
     model = SweepSpec if sweep else MissionSpec
     text = json.dumps(model.model_json_schema(), indent=2)
     if output is None:
-        typer.echo(text)
+        common.print_text(text)
     else:
         common.write_text(output, text + "\n")
         console.print(f"wrote {output}")
