@@ -138,7 +138,10 @@ def test_the_report_shows_outcome_against_the_parameter_with_intervals(local_run
         ci = stats.binomtest(wins, len(rows)).proportion_ci(0.95, method="wilson")
         assert g["goal"]["value"] == wins / len(rows)
         assert (g["goal"]["low"], g["goal"]["high"]) == pytest.approx((ci.low, ci.high), abs=1e-9)
-        values = rows["min_rate_scout_ap"].to_numpy()
+        # the report recomputes each trial from log.csv, which keeps rates to 5 decimals (and the
+        # minimum of rounded rates is the rounded minimum); t_{0.975, 1} = 12.7 would magnify the
+        # rounding of two trials past the tolerance
+        values = rows["min_rate_scout_ap"].to_numpy().round(5)
         low, high = stats.t.interval(0.95, len(values) - 1, loc=values.mean(), scale=stats.sem(values))
         assert g["min_rate"]["value"] == pytest.approx(values.mean(), abs=2e-5)  # CSV rounding
         if math.isfinite(low):
