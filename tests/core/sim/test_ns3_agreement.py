@@ -108,12 +108,20 @@ CASES = [
     ("broadcast5_data_on_robots_sat", "0->1 fps"),
     ("broadcast5_data_beside_sat", "5->6 fps"),
     pytest.param(
+        "broadcast5_data_beside_sat",
+        "heard share",
+        marks=off(
+            "heard share: ns-3 0.746, ours 0.642 here (bench: 0.644), just outside the band; "
+            "the same causes as the robots' layout; docs/channel.md"
+        ),
+    ),
+    pytest.param(
         "broadcast5_data_on_robots_sat",
         "heard share",
         marks=off(
-            "heard share: ns-3 0.803, ours 0.662 here (bench: 0.654); ns-3 decodes overlapped broadcasts "
-            "at low SINR, "
-            "and our faster data link (no LIFS) keeps its radios on the air longer; docs/channel.md"
+            "heard share: ns-3 0.803, ours 0.662 here (bench: 0.654); without a LIFS our data link holds the "
+            "air longer, so the broadcasters meet more channel access failures (11-13 % of their frames, "
+            "ns-3 7 %), and ns-3 keeps overlapped frames at lower SINR; docs/channel.md"
         ),
     ),
 ]
