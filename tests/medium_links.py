@@ -40,15 +40,21 @@ def config(cs_dbm=None, vulnerable=0.0, retries=3, queue=16, **more):
 
 
 @st.composite
-def network_scenarios(draw):
-    """A team, its flows, a seed, a queue capacity and calls of (slots, seed of that call)."""
-    n = draw(st.integers(2, 6))
-    k = draw(st.integers(1, 3))
+def flow_pairs(draw, n):
+    """1 to 3 flows as (source, destination) node indices among ``n`` nodes, never a self flow."""
     flows = []
-    for _ in range(k):
+    for _ in range(draw(st.integers(1, 3))):
         s = draw(st.integers(0, n - 1))
         d = draw(st.integers(0, n - 2))
         flows.append((s, d if d < s else d + 1))
+    return flows
+
+
+@st.composite
+def network_scenarios(draw):
+    """A team, its flows, a seed, a queue capacity and calls of (slots, seed of that call)."""
+    n = draw(st.integers(2, 6))
+    flows = draw(flow_pairs(n))
     seed = draw(st.integers(0, 2**32 - 1))
     cap = draw(st.integers(1, 5))
     calls = draw(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 2**32 - 1)), min_size=1, max_size=20))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from medium_links import CH, config, links
+from medium_links import CH, config, flow_pairs, links
 
 from commsnav.core.sim.medium import SharedMedium
 from commsnav.core.sim.network import PacketNetwork, SlidingRate, StreamWindow
@@ -164,12 +164,8 @@ def test_a_stream_offers_one_frame_per_frame_interval_however_the_slots_are_cut(
 @st.composite
 def _networks(draw):
     n = draw(st.integers(2, 5))
-    k = draw(st.integers(1, 3))
-    flows = []
-    for _ in range(k):
-        s = draw(st.integers(0, n - 1))
-        d = draw(st.integers(0, n - 2))
-        flows.append((s, d if d < s else d + 1))
+    flows = draw(flow_pairs(n))
+    k = len(flows)
     loads = [draw(st.one_of(st.none(), st.floats(0.01, 2.0))) for _ in range(k)]
     raw = np.array(draw(st.lists(st.floats(0, 1), min_size=n * n * k, max_size=n * n * k))).reshape(n, n, k)
     for i in range(n):
