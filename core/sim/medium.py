@@ -193,10 +193,6 @@ class SharedMedium(FlowLedger, Radios):
         s = self._sources[flow]
         return bool(self._backlogged[s, flow]) or self._queue[s][flow] > 0
 
-    def _source_next(self, flow: int, now: float) -> float:
-        """A stream's next frame wakes its source when it arrives (:meth:`advance`): never by itself."""
-        return math.inf
-
     def _source_sent(self, flow: int) -> None:
         """A frame of ``flow`` left its source (acknowledged by the first hop)."""
         s = self._sources[flow]
@@ -296,12 +292,7 @@ class SharedMedium(FlowLedger, Radios):
         else:
             held = [f for f in range(self.k) if self._table[i][f] is not None and self._holds(i, f, t)]
             if not held:
-                self._state[i] = IDLE
-                for f in range(self.k):  # a stream's next frame wakes its source
-                    if self._sources[f] == i and self._table[i][f] is not None:
-                        due = self._source_next(f, t)
-                        if due < math.inf:
-                            self._push(max(due, t), WAKE, i)
+                self._state[i] = IDLE  # a stream's next frame wakes it (:meth:`_offer`)
                 return
             f = held[0]
             if len(held) > 1:  # in proportion to the node's share for each flow
